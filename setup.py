@@ -1,0 +1,41 @@
+"""ament_python package dgn_ros.
+
+Dependencies are declared in package.xml (rosdep keys) and pinned in requirements.txt, which
+`make setup` installs; console scripts go to lib/dgn_ros (setup.cfg) so that
+`ros2 run dgn_ros <exe>` finds them on a robot with a full ROS install.
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "dgn_ros"
+
+# Executables: ROS nodes (ros2 run dgn_ros <name>) and the tools that replace the ros2 CLI here.
+CONSOLE_SCRIPTS = [
+    "dgn-launch = dgn_ros.tools.launcher:main",
+    "dgn-bag-record = dgn_ros.tools.bag_record:main",
+    "dgn-bag-play = dgn_ros.tools.bag_play:main",
+    "dgn-bag-info = dgn_ros.tools.bag_info:main",
+]
+
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.xml")
+                                           + glob("config/*.json"))),
+        (f"share/{PACKAGE}/launch_scripts", sorted(glob("launch_scripts/*"))),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="dgn_ros maintainers",
+    maintainer_email="dgn@example.com",
+    description="Dual Graph Navigation for ROS 2 Jazzy",
+    license="Apache-2.0",
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
+)

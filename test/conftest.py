@@ -1,0 +1,124 @@
+"""Shared fixtures: an isolated ROS 2 environment per test graph, and process helpers.
+
+Every test graph gets its own ROS_DOMAIN_ID and discovery on loopback only, so that DDS traffic
+never leaves this machine and concurrent graphs never see each other.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import queue
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from dgn_ros.tools.ros_env import ros_environment
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.prefix) / "lib" / "dgn_ros"
+_domains = itertools.count()
+
+
+def next_domain_id() -> int:
+    """A domain id in 1..100 distinct for each test graph in this session."""
+    return 1 + (os.getpid() * 7 + next(_domains)) % 100
+
+
+@pytest.fixture
+def ros_env():
+    """Environment for child processes: unique domain, loopback discovery, shipped DDS profile."""
+    return ros_environment(domain_id=next_domain_id(), localhost_only=True)
+
+
+class Proc:
+    """A child process whose combined output is collected line by line in a thread."""
+
+    def __init__(self, args, env, cwd=REPO):
+        self.args = [str(a) for a in args]
+        self.popen = subprocess.Popen(
+            self.args, env=env, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            text=True, bufsize=1, start_new_session=True)
+        self.lines: list[str] = []
+        self._queue: queue.Queue[str] = queue.Queue()
+        self._thread = threading.Thread(target=self._pump, daemon=True)
+        self._thread.start()
+
+    def _pump(self):
+        for line in self.popen.stdout:
+            self.lines.append(line.rstrip("\n"))
+            self._queue.put(line.rstrip("\n"))
+
+    def wait_for(self, pattern: str, timeout: float = 20.0) -> re.Match:
+        """Block until a line matches ``pattern``; fails with the output so far."""
+        rx = re.compile(pattern)
+        for line in self.lines:
+            if m := rx.search(line):
+                return m
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                line = self._queue.get(timeout=0.1)
+            except queue.Empty:
+                if self.popen.poll() is not None and self._queue.empty():
+                    self._thread.join(1)
+                    for rest in self.lines:
+                        if m := rx.search(rest):
+                            return m
+                    break
+                continue
+            if m := rx.search(line):
+                return m
+        raise AssertionError(f"{pattern!r} not seen from {self.args[0]} within {timeout} s; "
+                             f"output:\n" + "\n".join(self.lines[-60:]))
+
+    def wait(self, timeout: float = 30.0) -> int:
+        code = self.popen.wait(timeout)
+        self._thread.join(2)
+        return code
+
+    @property
+    def output(self) -> str:
+        return "\n".join(self.lines)
+
+    def stop(self, sig=2, timeout: float = 15.0) -> int | None:
+        if self.popen.poll() is None:
+            self.popen.send_signal(sig)
+            try:
+                return self.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                return self.wait(5)
+        return self.popen.returncode
+
+
+@pytest.fixture
+def procs():
+    """Start child processes with ``procs(args, env)``; all are stopped after the test."""
+    started: list[Proc] = []
+
+    def start(args, env, **kw):
+        p = Proc(args, env, **kw)
+        started.append(p)
+        return p
+
+    yield start
+    for p in started:
+        if p.popen.poll() is None:
+            try:
+                os.killpg(p.popen.pid, 2)
+                p.popen.wait(10)
+            except Exception:  # noqa: BLE001
+                os.killpg(p.popen.pid, 9)
+
+
+def tool(name: str) -> str:
+    """Path of an installed console script of this package."""
+    path = BIN / name
+    assert path.exists(), f"{path} missing: run make setup"
+    return str(path)
