@@ -76,13 +76,23 @@ class BagReader:
         return self._reader.end_time
 
     def message_classes(self) -> dict[str, type]:
-        """rclpy message class per topic; a clear error for a type not installed here."""
+        """rclpy message class per topic.
+
+        Clear errors for a type not installed here, and for a type whose installed definition
+        differs from the one recorded (its bytes would be misread by every subscriber).
+        """
         out = {}
         for conn in self.connections:
             try:
                 out[conn.topic] = import_message_class(conn.msgtype)
+                installed = typestore_for([conn.msgtype]).hash_rihs01(_normalise(conn.msgtype))
             except UnknownMessageType as exc:
                 raise BagError(f"bag {self.path}: topic {conn.topic}: {exc}") from None
+            if conn.digest and conn.digest.startswith("RIHS01_") and conn.digest != installed:
+                raise BagError(
+                    f"bag {self.path}: topic {conn.topic}: recorded definition of "
+                    f"{conn.msgtype} ({conn.digest[:19]}...) differs from the installed one "
+                    f"({installed[:19]}...)")
         return out
 
     def messages(self) -> Iterator[tuple[str, int, bytes]]:
@@ -96,9 +106,24 @@ class BagReader:
             raise BagError(f"bag {self.path}: damaged while reading: {_reason(exc)}") from None
 
     def validate(self) -> int:
-        """Read every message once; returns the count. Raises BagError on any damage."""
+        """Read and deserialize every message once; returns the count.
+
+        Raises BagError on truncation, a damaged record or a payload that does not decode as
+        its type. (rosbags writes MCAP without CRCs, so a flipped bit inside an image's pixel
+        data cannot be told from real data; anything that breaks the structure is found.)
+        """
+        from rclpy.serialization import deserialize_message
+
+        classes = self.message_classes()
         expected = sum(c.msgcount for c in self.connections)
-        count = sum(1 for _ in self.messages())
+        count = 0
+        for topic, stamp, data in self.messages():
+            try:
+                deserialize_message(data, classes[topic])
+            except Exception as exc:  # rclpy raises RuntimeError/others on bad CDR
+                raise BagError(f"bag {self.path}: message {count} on {topic} at {stamp} ns "
+                               f"does not decode: {_reason(exc)}") from None
+            count += 1
         if count != expected:
             raise BagError(f"bag {self.path}: metadata lists {expected} messages but "
                            f"{count} could be read (truncated?)")
