@@ -17,6 +17,8 @@ CONSOLE_SCRIPTS = [
     "dgn-bag-record = dgn_ros.tools.bag_record:main",
     "dgn-bag-play = dgn_ros.tools.bag_play:main",
     "dgn-bag-info = dgn_ros.tools.bag_info:main",
+    "dgn-build-ekg = dgn_ros.core.ekg_builder:main",
+    "ekg_node = dgn_ros.nodes.ekg_node:main",
 ]
 
 

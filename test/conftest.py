@@ -54,28 +54,27 @@ class Proc:
             self.lines.append(line.rstrip("\n"))
             self._queue.put(line.rstrip("\n"))
 
-    def wait_for(self, pattern: str, timeout: float = 20.0) -> re.Match:
-        """Block until a line matches ``pattern``; fails with the output so far."""
+    def wait_for(self, pattern: str, timeout: float = 20.0, count: int = 1) -> re.Match:
+        """Block until ``count`` lines match ``pattern`` (returns the last match)."""
         rx = re.compile(pattern)
-        for line in self.lines:
-            if m := rx.search(line):
-                return m
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
+        while True:
+            matches = [m for m in map(rx.search, list(self.lines)) if m]
+            if len(matches) >= count:
+                return matches[count - 1]
+            if time.monotonic() >= deadline:
+                break
+            if self.popen.poll() is not None and self._queue.empty():
+                self._thread.join(1)
+                if len([m for m in map(rx.search, list(self.lines)) if m]) >= count:
+                    continue
+                break
             try:
-                line = self._queue.get(timeout=0.1)
+                self._queue.get(timeout=0.1)
             except queue.Empty:
-                if self.popen.poll() is not None and self._queue.empty():
-                    self._thread.join(1)
-                    for rest in self.lines:
-                        if m := rx.search(rest):
-                            return m
-                    break
-                continue
-            if m := rx.search(line):
-                return m
-        raise AssertionError(f"{pattern!r} not seen from {self.args[0]} within {timeout} s; "
-                             f"output:\n" + "\n".join(self.lines[-60:]))
+                pass
+        raise AssertionError(f"{pattern!r} (x{count}) not seen from {self.args[0]} within "
+                             f"{timeout} s; output:\n" + "\n".join(self.lines[-60:]))
 
     def wait(self, timeout: float = 30.0) -> int:
         code = self.popen.wait(timeout)
