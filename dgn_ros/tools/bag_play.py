@@ -26,10 +26,12 @@ class BagPlayer:
     """Publishes the messages of a BagReader from an rclpy node, keeping their timing.
 
     ``on_publish(topic, index, wall_ns)`` is called after each publish (benchmarks use it).
+    ``ack_each=True`` waits for every reliable subscriber to acknowledge each message before
+    the next one: slower than recorded time when subscribers lag, but lossless.
     """
 
     def __init__(self, node, reader: BagReader, *, rate: float = 1.0, clock_hz: float = 0.0,
-                 reliability: str = "reliable", depth: int = 100,
+                 reliability: str = "reliable", depth: int = 100, ack_each: bool = False,
                  on_publish: Callable[[str, int, int], None] | None = None):
         if rate <= 0:
             raise ToolError(f"--rate must be > 0, got {rate}")
@@ -39,6 +41,7 @@ class BagPlayer:
         self.reader = reader
         self.rate = rate
         self.on_publish = on_publish
+        self.ack_each = ack_each
         classes = reader.message_classes()
         self.publishers = {}
         for info in reader.topic_infos():
@@ -89,9 +92,14 @@ class BagPlayer:
                 step = min(wait, self.clock_period) if self.clock_publisher else wait
                 time.sleep(min(step, 0.05))
             self.publishers[topic].publish(data)
+            published_ns = time.time_ns()
+            if self.ack_each:
+                from rclpy.duration import Duration
+
+                self.publishers[topic].wait_for_all_acked(Duration(seconds=10))
             self.published += 1
             if self.on_publish is not None:
-                self.on_publish(topic, index, time.time_ns())
+                self.on_publish(topic, index, published_ns)
             index += 1
         if first_ns is not None:
             self._bag_offset_ns += (self.reader.end_ns - first_ns) + 1
@@ -125,6 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds to wait for subscribers before playing anyway")
     p.add_argument("--reliability", choices=["reliable", "best_effort"], default="reliable",
                    help="publisher reliability (reliable matches every subscriber)")
+    p.add_argument("--lossless", action="store_true",
+                   help="wait for subscribers to acknowledge each message (no drops when they "
+                        "lag; timing then stretches)")
     p.add_argument("--ack-timeout", type=float, default=5.0,
                    help="seconds to wait at the end for reliable subscribers to acknowledge")
     return p
@@ -153,7 +164,7 @@ def _play(argv: list[str] | None) -> int:
     node = rclpy.create_node("dgn_bag_play")
     try:
         player = BagPlayer(node, reader, rate=args.rate, clock_hz=args.clock,
-                           reliability=args.reliability)
+                           reliability=args.reliability, ack_each=args.lossless)
         player_box["p"] = player
         if args.wait_for_subscribers > 0:
             lacking = player.wait_for_subscribers(
