@@ -1,0 +1,65 @@
+# DGN core parameters (dgn_ros/core/config.py documents every key and its range).
+# Loaded by dgn_ros.core.config.load_config(); unknown keys, wrong types and out-of-range
+# values are refused with an error naming the key.
+
+ekg:                              # External Knowledge Graph (Sec. III-A.3, III-A.4)
+  path: ekg.json                  # relative to this folder; built by dgn-build-ekg
+  neighbour_radius_m: 1.5         # objects whose boxes are this close are related
+  receptacle_weight: 1.0          # bonus when one object lies in the other
+  smoothing: 0.01                 # pseudo-weight of every category pair (no zero, no NaN)
+  exclude_types: [Floor]
+  include_self_pairs: true
+  update_rate: 0.3                # P <- rate * P_ikg + (1 - rate) * P_old
+  online_update: true
+
+ikg:                              # Internal Knowledge Graph (Sec. III-A.1, III-A.2)
+  robot_size_m: 0.4               # S of Eq. 2 (F_ext counts neighbours within 2 S)
+  position_gate_m: 1.0
+  fext_max_distance: 1.5          # metres, L2 of F_ext
+  min_keypoint_matches: 8
+  min_match_degree: 0.1
+  max_keypoints_per_node: 128
+  reachability_lambda: 0.6        # lambda of Eq. 3
+  max_edge_length_m: 6.0
+  max_obstacle_fraction: 0.5
+  endpoint_clearance_m: 0.3
+  edge_update_min_shift_m: 0.25
+
+matching:
+  ratio: 0.8                      # Lowe ratio of the mutual-nearest-neighbour matcher
+
+grid:                             # 2-D occupancy grid from depth + pose
+  resolution_m: 0.1
+  obstacle_min_height_m: 0.1
+  obstacle_max_height_m: 1.5
+  max_range_m: 5.0
+  pixel_stride: 4
+  hit_log_odds: 0.85
+  miss_log_odds: 0.4
+  max_log_odds: 3.5
+  initial_half_extent_m: 5.0
+  grow_margin_m: 2.0
+
+decision:                         # Sec. III-B
+  rule: priority                  # priority (Eq. 5) | fallback (authors' chain)
+  tau: 0.1
+  success_radius_m: 1.0
+  goal_min_match_degree: 0.2
+  goal_min_matches: 8
+  visit_radius_m: 1.0
+  min_frontier_cells: 3
+  random_seed: 0
+
+planning:                         # Sec. III-C
+  robot_radius_m: 0.2
+  approach_radius_m: 0.8
+  max_approach_radius_m: 2.0
+  unknown_is_blocked: false
+  move_step_m: 0.25
+  rotate_step_deg: 90.0
+  allow_strafe: true
+  max_actions: 400
+
+navigator:                        # ablations (Table III)
+  use_ekg: true
+  use_ikg: true

@@ -1,0 +1,335 @@
+"""Typed, validated configuration of the DGN core, loaded from ``config/dgn.yaml``.
+
+Every tunable number of the algorithms lives here, in one nested dataclass per module, so that the
+ROS nodes and the evaluation harness run with the same values. Loading is strict: an unknown key,
+a value of the wrong type or a value out of its documented range raises :class:`ConfigError`
+naming the file and the dotted key (``ikg.robot_size_m``), because a silently ignored typo in a
+robot's parameter file is much harder to find than a refused start.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from dgn_ros.paths import config_dir
+
+DEFAULT_CONFIG_NAME = "dgn.yaml"
+
+
+class ConfigError(ValueError):
+    """A configuration file or override is invalid; the message names the file and key."""
+
+
+def _range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+           hi_open: bool = False) -> dict[str, Any]:
+    return {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
+
+
+@dataclass
+class EKGConfig:
+    """External Knowledge Graph: how the prior is built (Sec. III-A.3) and updated (III-A.4)."""
+
+    #: EKG file, relative to the config folder unless absolute.
+    path: str = "ekg.json"
+    #: Two objects of one room are "nearby" when their bounding boxes are at most this far apart.
+    neighbour_radius_m: float = field(default=1.5, metadata=_range(0.0, 20.0, lo_open=True))
+    #: Extra relation weight when one object sits in the other (``parentReceptacles``).
+    receptacle_weight: float = field(default=1.0, metadata=_range(0.0, 100.0))
+    #: Pseudo-weight added to every category pair before normalising (unseen pairs stay > 0).
+    smoothing: float = field(default=0.01, metadata=_range(0.0, 100.0, lo_open=True))
+    #: Object types left out of the graph (the floor is "near" everything).
+    exclude_types: list[str] = field(default_factory=lambda: ["Floor"])
+    #: Count relations between two different objects of the same category.
+    include_self_pairs: bool = True
+    #: Online update rate: P <- rate * P_ikg + (1 - rate) * P_old (authors: 0.3).
+    update_rate: float = field(default=0.3, metadata=_range(0.0, 1.0))
+    #: Update the EKG from the IKG when an episode ends (Navigator.finish_episode).
+    online_update: bool = True
+
+
+@dataclass
+class IKGConfig:
+    """Internal Knowledge Graph: features, association and reachability (Sec. III-A.1/2)."""
+
+    #: Robot size S of Eq. 2; neighbours farther than 2 S do not count in F_ext.
+    robot_size_m: float = field(default=0.4, metadata=_range(0.0, 5.0, lo_open=True))
+    #: A new observation is compared only with same-category nodes at most this far away.
+    position_gate_m: float = field(default=1.0, metadata=_range(0.0, lo_open=True))
+    #: Largest L2 distance of F_ext (metres, Eq. 1-2) for two observations of one instance.
+    fext_max_distance: float = field(default=1.5, metadata=_range(0.0))
+    #: Keypoint test (only when both sides carry keypoints): at least this many matches ...
+    min_keypoint_matches: int = field(default=8, metadata=_range(0))
+    #: ... and a match degree (matches / min(K_a, K_b)) of at least this.
+    min_match_degree: float = field(default=0.1, metadata=_range(0.0, 1.0))
+    #: Keypoints kept per node (memory bound); the first ones (perception sorts by score).
+    max_keypoints_per_node: int = field(default=128, metadata=_range(1))
+    #: lambda of Eq. 3, the weight of obstacle coverage against distance.
+    reachability_lambda: float = field(default=0.6, metadata=_range(0.0, 1.0, lo_open=True,
+                                                                    hi_open=True))
+    #: Instances farther apart than this are not connected.
+    max_edge_length_m: float = field(default=6.0, metadata=_range(0.0, lo_open=True))
+    #: Instances whose straight line is more obstacle than this fraction are not reachable.
+    max_obstacle_fraction: float = field(default=0.5, metadata=_range(0.0, 1.0))
+    #: Line samples this close to either instance are ignored (the object's own cells).
+    endpoint_clearance_m: float = field(default=0.3, metadata=_range(0.0))
+    #: Edges of an updated node are recomputed only when it moved more than this.
+    edge_update_min_shift_m: float = field(default=0.25, metadata=_range(0.0))
+
+
+@dataclass
+class MatchingConfig:
+    """Default keypoint matcher: mutual nearest neighbour with Lowe's ratio test."""
+
+    ratio: float = field(default=0.8, metadata=_range(0.0, 1.0, lo_open=True))
+
+
+@dataclass
+class GridConfig:
+    """The coarse 2-D occupancy grid built from depth + pose."""
+
+    resolution_m: float = field(default=0.1, metadata=_range(0.01, 1.0))
+    #: Points between these heights (map z, metres) are obstacles; below the lower one, floor.
+    obstacle_min_height_m: float = field(default=0.1, metadata=_range(-1.0, 5.0))
+    obstacle_max_height_m: float = field(default=1.5, metadata=_range(0.0, 10.0))
+    #: Depth beyond this is ignored (noise grows with range).
+    max_range_m: float = field(default=5.0, metadata=_range(0.1, 100.0))
+    #: Every n-th pixel in both directions is used.
+    pixel_stride: int = field(default=4, metadata=_range(1, 64))
+    hit_log_odds: float = field(default=0.85, metadata=_range(0.0, 10.0, lo_open=True))
+    miss_log_odds: float = field(default=0.4, metadata=_range(0.0, 10.0, lo_open=True))
+    max_log_odds: float = field(default=3.5, metadata=_range(0.0, 100.0, lo_open=True))
+    #: Initial half extent around the first pose and the margin added when the map grows.
+    initial_half_extent_m: float = field(default=5.0, metadata=_range(0.5, 500.0))
+    grow_margin_m: float = field(default=2.0, metadata=_range(0.1, 100.0))
+
+
+@dataclass
+class DecisionConfig:
+    """Navigation decision (Sec. III-B)."""
+
+    #: "priority" = Eq. 5 (default); "fallback" = the authors' code's fallback chain.
+    rule: Literal["priority", "fallback"] = "priority"
+    #: Candidate threshold: {v_i | P(c_i | c_target) > tau}.
+    tau: float = field(default=0.1, metadata=_range(0.0, 1.0, hi_open=True))
+    #: Done when the matched goal instance is within this distance of the robot.
+    success_radius_m: float = field(default=1.0, metadata=_range(0.0, lo_open=True))
+    #: A goal-category instance is the goal when its keypoint match degree reaches this
+    #: (the test is skipped when the goal image or the node has no keypoints).
+    goal_min_match_degree: float = field(default=0.2, metadata=_range(0.0, 1.0))
+    goal_min_matches: int = field(default=8, metadata=_range(0))
+    #: A sub-target is marked visited once the robot is this close (or at its approach point).
+    visit_radius_m: float = field(default=1.0, metadata=_range(0.0, lo_open=True))
+    #: Frontier clusters smaller than this many cells are ignored when exploring.
+    min_frontier_cells: int = field(default=3, metadata=_range(1))
+    #: Seed of the random prompts of the w/o-EKG ablation.
+    random_seed: int = 0
+
+
+@dataclass
+class PlanningConfig:
+    """A* on the grid and action compilation (Sec. III-C)."""
+
+    robot_radius_m: float = field(default=0.2, metadata=_range(0.0, 5.0))
+    #: Plan to any free cell within this distance of an instance (objects are obstacles).
+    approach_radius_m: float = field(default=0.8, metadata=_range(0.0, lo_open=True))
+    #: When nothing is free within the approach radius, widen it up to this.
+    max_approach_radius_m: float = field(default=2.0, metadata=_range(0.0, lo_open=True))
+    #: Treat never-observed cells as blocked (pessimistic) instead of free (optimistic).
+    unknown_is_blocked: bool = False
+    move_step_m: float = field(default=0.25, metadata=_range(0.01, 5.0))
+    rotate_step_deg: float = field(default=90.0, metadata=_range(1.0, 180.0))
+    #: Use MoveLeft/MoveRight for sideways corrections (the robot still turns to face the
+    #: path 1 m ahead); False: turn instead.
+    allow_strafe: bool = True
+    #: Upper bound on the actions compiled from one path.
+    max_actions: int = field(default=400, metadata=_range(1))
+
+
+@dataclass
+class NavigatorConfig:
+    """Ablation switches of Table III."""
+
+    #: False: random prompts instead of P(c_i | c_target) ("w/o EKG").
+    use_ekg: bool = True
+    #: False: no memory, only the instances of the latest frame ("w/o IKG").
+    use_ikg: bool = True
+
+
+@dataclass
+class DGNConfig:
+    """The whole core configuration; ``load_config()`` returns the shipped defaults."""
+
+    ekg: EKGConfig = field(default_factory=EKGConfig)
+    ikg: IKGConfig = field(default_factory=IKGConfig)
+    matching: MatchingConfig = field(default_factory=MatchingConfig)
+    grid: GridConfig = field(default_factory=GridConfig)
+    decision: DecisionConfig = field(default_factory=DecisionConfig)
+    planning: PlanningConfig = field(default_factory=PlanningConfig)
+    navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
+
+    def ekg_path(self) -> Path:
+        """The EKG file named by ``ekg.path``, resolved against the config folder."""
+        p = Path(os.path.expanduser(self.ekg.path))
+        return p if p.is_absolute() else config_dir() / p
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def default_config_path() -> Path:
+    return config_dir() / DEFAULT_CONFIG_NAME
+
+
+def load_config(path: str | os.PathLike | None = None,
+                overrides: dict[str, Any] | None = None) -> DGNConfig:
+    """Load and validate a config file (default ``config/dgn.yaml``), then apply overrides.
+
+    ``overrides`` is a nested dict (``{"decision": {"tau": 0.2}}``) or flat dotted keys
+    (``{"decision.tau": 0.2}``); it is validated like the file. A missing key keeps its default.
+    """
+    path = Path(path) if path is not None else default_config_path()
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{source}: cannot read config file ({exc.strerror})") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML ({exc})") from exc
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: top level must be a mapping, got {type(data).__name__}")
+    merged = _deep_merge(data, _nest(overrides or {}, source="overrides"))
+    return config_from_dict(merged, source=source)
+
+
+def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> DGNConfig:
+    """Build a :class:`DGNConfig` from a nested dict, validating every key."""
+    cfg = _build(DGNConfig, data, prefix="", source=source)
+    _cross_checks(cfg, source)
+    return cfg
+
+
+def _nest(flat: dict[str, Any], source: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        if not isinstance(key, str):
+            raise ConfigError(f"{source}: key {key!r} is not a string")
+        parts = key.split(".")
+        node = out
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"{source}: {key} conflicts with another override")
+        if isinstance(value, dict) and isinstance(node.get(parts[-1]), dict):
+            node[parts[-1]] = _deep_merge(node[parts[-1]], value)
+        else:
+            node[parts[-1]] = value
+    return out
+
+
+def _deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _build(cls: type, data: Any, prefix: str, source: str) -> Any:
+    where = prefix.rstrip(".") or "<top level>"
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: {where} must be a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(map(str, data)) - set(fields))
+    if unknown:
+        raise ConfigError(f"{source}: unknown key {prefix}{unknown[0]} "
+                          f"(known: {', '.join(sorted(fields))})")
+    kwargs: dict[str, Any] = {}
+    for name, value in data.items():
+        hint = hints[name]
+        key = f"{prefix}{name}"
+        if dataclasses.is_dataclass(hint):
+            kwargs[name] = _build(hint, value, prefix=f"{key}.", source=source)
+        else:
+            kwargs[name] = _check_value(hint, value, key, source, fields[name].metadata)
+    return cls(**kwargs)
+
+
+def _check_value(hint: Any, value: Any, key: str, source: str, meta: Any) -> Any:
+    origin = typing.get_origin(hint)
+    if origin is Literal:
+        choices = typing.get_args(hint)
+        if value not in choices:
+            raise ConfigError(f"{source}: {key} must be one of {list(choices)}, got {value!r}")
+        return value
+    if origin is list:
+        (item,) = typing.get_args(hint)
+        if not isinstance(value, list):
+            raise ConfigError(f"{source}: {key} must be a list, got {type(value).__name__}")
+        return [_check_value(item, v, f"{key}[{i}]", source, {}) for i, v in enumerate(value)]
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _check_value(inner, value, key, source, meta)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{source}: {key} must be true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{source}: {key} must be an integer, got {value!r}")
+        _check_range(float(value), key, source, meta)
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{source}: {key} must be a number, got {value!r}")
+        value = float(value)
+        if math.isnan(value):
+            raise ConfigError(f"{source}: {key} must not be NaN")
+        _check_range(value, key, source, meta)
+        return value
+    if hint is str:
+        if not isinstance(value, str) or not value:
+            raise ConfigError(f"{source}: {key} must be a non-empty string, got {value!r}")
+        return value
+    raise ConfigError(f"{source}: {key} has an unsupported type {hint!r}")  # pragma: no cover
+
+
+def _check_range(value: float, key: str, source: str, meta: Any) -> None:
+    if not meta:
+        return
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is not None and (value < lo or (meta.get("lo_open") and value == lo)):
+        op = ">" if meta.get("lo_open") else ">="
+        raise ConfigError(f"{source}: {key} = {value} out of range: must be {op} {lo}")
+    if hi is not None and (value > hi or (meta.get("hi_open") and value == hi)):
+        op = "<" if meta.get("hi_open") else "<="
+        raise ConfigError(f"{source}: {key} = {value} out of range: must be {op} {hi}")
+
+
+def _cross_checks(cfg: DGNConfig, source: str) -> None:
+    g = cfg.grid
+    if g.obstacle_max_height_m <= g.obstacle_min_height_m:
+        raise ConfigError(f"{source}: grid.obstacle_max_height_m must exceed "
+                          f"grid.obstacle_min_height_m")
+    p = cfg.planning
+    if p.max_approach_radius_m < p.approach_radius_m:
+        raise ConfigError(f"{source}: planning.max_approach_radius_m must be >= "
+                          f"planning.approach_radius_m")

@@ -1,0 +1,299 @@
+"""Navigation decision: which instance (or frontier) to go to next (Sec. III-B).
+
+Two rules behind one :class:`DecisionRule` protocol so the evaluation can compare them:
+
+* :class:`PriorityRule` (default) - the paper's Eq. 5 over the candidates
+  ``{v_i | P(c_i | c_target) > tau}`` (unvisited), plus every unvisited instance of the goal
+  category (g_target > 0; without it Eq. 5's g_target could never apply when the goal's own
+  category falls under tau). The terms:
+
+  - ``g_target`` in [0, 1]: 0 for another category; for the goal category ``(1 + m) / 2`` where
+    m is the keypoint match degree with the goal image (m = 0 when either has no keypoints);
+  - ``g_fre`` (Eq. 6): ``-sigma(v_i) / max_k sigma(v_k)`` over all IKG nodes;
+  - ``g_dis``: ``d(v_i, robot) / max_k d(v_k, robot)`` over the candidates, in [0, 1], larger
+    for farther instances ("encouraging exploration of farther areas");
+  - ``P(c_i | c_target)`` from the EKG.
+
+* :class:`FallbackChainRule` - what the authors' code does instead (DESIGN.md section 7): goal
+  in the IKG -> best-correlated unvisited instance with P >= tau (nearest on ties) -> doors
+  (only if a door category is in the IKG; iTHOR's vocabulary has none) -> largest frontier.
+
+Both rules share the goal test and the exploration fallback:
+
+* the goal is *matched* by a goal-category node whose keypoints match the goal image
+  (``goal_min_matches`` and ``goal_min_match_degree``), or by any goal-category node when the
+  goal image or the node has no keypoints (category-only goals, ground-truth semantics). A
+  matched goal always wins; the decision is ``done`` once the robot is within
+  ``success_radius_m`` of it (or the navigator reports it stands at its approach point);
+* with no candidate the robot explores the *nearest frontier* (free cells bordering unknown
+  space, clusters of at least ``min_frontier_cells``), target = the frontier cell nearest to
+  the robot; with no frontier either the decision is ``none``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Literal, Protocol, runtime_checkable
+
+import numpy as np
+
+from dgn_ros.core.config import DecisionConfig
+from dgn_ros.core.ikg import InternalKnowledgeGraph
+from dgn_ros.core.matching import KeypointMatcher, match_degree
+from dgn_ros.core.occupancy import OccupancyGrid
+
+DOOR_CATEGORIES = ("Door", "Doorway", "Doorframe")
+
+
+@dataclass
+class GoalDescription:
+    """What to find: a category (AI2-THOR type) and, optionally, the goal image's F_int."""
+
+    category: str
+    keypoints: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))
+    descriptors: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.float32))
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.category, str) or not self.category:
+            raise ValueError("GoalDescription.category must be a non-empty string")
+        self.keypoints = np.asarray(self.keypoints, dtype=np.float32).reshape(-1, 2)
+        d = np.asarray(self.descriptors, dtype=np.float32)
+        self.descriptors = d if d.ndim == 2 else d.reshape(0, 0)
+
+
+@dataclass
+class Decision:
+    """The outcome of one decision."""
+
+    kind: Literal["instance", "explore", "done", "none"]
+    node_id: int | None = None
+    target_xy: tuple[float, float] | None = None
+    priority: float | None = None
+    is_goal: bool = False
+    reason: str = ""
+    terms: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class DecisionContext:
+    """Everything a rule may look at."""
+
+    ikg: InternalKnowledgeGraph
+    goal: GoalDescription
+    prior: Callable[[str], float]        # P(c | c_target) (or the ablation's random prompt)
+    robot_xy: tuple[float, float]
+    grid: OccupancyGrid | None
+    cfg: DecisionConfig
+    matcher: KeypointMatcher
+    at_goal_approach: bool = False       # the navigator stands at the goal's approach point
+    excluded: frozenset[int] = frozenset()   # nodes found unreachable by the planner
+    #: exploration targets already reached: frontier cells within visit_radius_m are ignored
+    explored_xy: tuple[tuple[float, float], ...] = ()
+
+
+@runtime_checkable
+class DecisionRule(Protocol):
+    name: str
+
+    def decide(self, ctx: DecisionContext) -> Decision:
+        ...
+
+
+def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
+    """For every goal-category node: ``(match degree m, confirmed goal?)``."""
+    out: dict[int, tuple[float, bool]] = {}
+    gd = ctx.goal.descriptors
+    for nid in ctx.ikg.nodes_of(ctx.goal.category):
+        if nid in ctx.excluded:
+            continue
+        de = ctx.ikg.node(nid)["descriptors"]
+        if gd.size == 0 or de.size == 0 or gd.shape[1] != de.shape[1]:
+            out[nid] = (0.0, True)
+            continue
+        m = ctx.matcher.match(gd, de)
+        deg = match_degree(m, gd.shape[0], de.shape[0])
+        out[nid] = (deg, len(m) >= ctx.cfg.goal_min_matches
+                    and deg >= ctx.cfg.goal_min_match_degree)
+    return out
+
+
+def _dist(ctx: DecisionContext, nid: int) -> float:
+    p = ctx.ikg.node(nid)["position"]
+    return math.hypot(p[0] - ctx.robot_xy[0], p[1] - ctx.robot_xy[1])
+
+
+def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]]
+                   ) -> Decision | None:
+    confirmed = [nid for nid, (_, ok) in matches.items() if ok]
+    if not confirmed:
+        return None
+    best = min(confirmed, key=lambda n: (-matches[n][0], _dist(ctx, n), n))
+    p = ctx.ikg.node(best)["position"]
+    xy = (float(p[0]), float(p[1]))
+    d = _dist(ctx, best)
+    if d <= ctx.cfg.success_radius_m or ctx.at_goal_approach:
+        return Decision("done", best, xy, is_goal=True,
+                        reason=f"goal matched (m={matches[best][0]:.2f}) at {d:.2f} m")
+    return Decision("instance", best, xy, is_goal=True,
+                    reason=f"goal matched (m={matches[best][0]:.2f}), approaching")
+
+
+def _frontiers(ctx: DecisionContext) -> list:
+    assert ctx.grid is not None
+    fronts = ctx.grid.frontiers(ctx.cfg.min_frontier_cells)
+    if not ctx.explored_xy:
+        return fronts
+    done = np.array(ctx.explored_xy, dtype=np.float64)
+    keep = []
+    for f in fronts:
+        xy = ctx.grid.cells_to_world(f.cells)
+        near = (np.hypot(xy[:, None, 0] - done[None, :, 0], xy[:, None, 1] - done[None, :, 1])
+                <= ctx.cfg.visit_radius_m).any(axis=1)
+        if (~near).sum() >= ctx.cfg.min_frontier_cells:
+            keep.append(type(f)(f.cells[~near], f.centroid_xy))
+    keep.sort(key=lambda f: -f.size)
+    return keep
+
+
+def explore_nearest_frontier(ctx: DecisionContext) -> Decision:
+    """Go to the frontier cell nearest to the robot (clusters >= min_frontier_cells; cells near
+    already-reached exploration targets are ignored)."""
+    if ctx.grid is None:
+        return Decision("none", reason="no map yet")
+    fronts = _frontiers(ctx)
+    if not fronts:
+        return Decision("none", reason="no candidate instance and no frontier")
+    best_xy, best_d, best_size = None, math.inf, 0
+    for f in fronts:
+        xy = ctx.grid.cells_to_world(f.cells)
+        d = np.hypot(xy[:, 0] - ctx.robot_xy[0], xy[:, 1] - ctx.robot_xy[1])
+        i = int(np.argmin(d))
+        if d[i] < best_d:
+            best_xy, best_d, best_size = (float(xy[i, 0]), float(xy[i, 1])), float(d[i]), f.size
+    return Decision("explore", None, best_xy, reason=f"nearest frontier ({best_size} cells, "
+                                                     f"{best_d:.2f} m)")
+
+
+def explore_largest_frontier(ctx: DecisionContext) -> Decision:
+    """The authors' "largest free area": the biggest frontier cluster, its cell nearest its
+    centroid."""
+    if ctx.grid is None:
+        return Decision("none", reason="no map yet")
+    fronts = _frontiers(ctx)
+    if not fronts:
+        return Decision("none", reason="no candidate instance and no frontier")
+    f = fronts[0]
+    xy = ctx.grid.cells_to_world(f.cells)
+    i = int(np.argmin(np.hypot(xy[:, 0] - f.centroid_xy[0], xy[:, 1] - f.centroid_xy[1])))
+    return Decision("explore", None, (float(xy[i, 0]), float(xy[i, 1])),
+                    reason=f"largest frontier ({f.size} cells)")
+
+
+def g_fre(sigma: np.ndarray) -> np.ndarray:
+    """Eq. 6: ``g_fre(v_i) = -sigma(v_i) / max_k sigma(v_k)``."""
+    sigma = np.asarray(sigma, dtype=np.float64)
+    top = sigma.max() if sigma.size else 0.0
+    return -sigma / top if top > 0 else np.zeros_like(sigma)
+
+
+def g_dis(distances: np.ndarray) -> np.ndarray:
+    """Distance term of Eq. 5: ``d_i / max_k d_k`` in [0, 1], farther is higher."""
+    d = np.asarray(distances, dtype=np.float64)
+    top = d.max() if d.size else 0.0
+    return d / top if top > 0 else np.zeros_like(d)
+
+
+def g_target(same_category: np.ndarray, degree: np.ndarray) -> np.ndarray:
+    """Goal term of Eq. 5: ``(1 + m) / 2`` for the goal category, 0 otherwise."""
+    return np.where(np.asarray(same_category, bool), 0.5 * (1.0 + np.asarray(degree)), 0.0)
+
+
+def priority(gt: np.ndarray, gf: np.ndarray, gd: np.ndarray, prob: np.ndarray) -> np.ndarray:
+    """Eq. 5: ``p(v_i) = g_target(v_i) + g_fre(v_i) + g_dis(v_i) + P(c_i | c_j)``."""
+    return np.asarray(gt) + np.asarray(gf) + np.asarray(gd) + np.asarray(prob)
+
+
+class PriorityRule:
+    """Eq. 5 (the paper's rule, the default)."""
+
+    name = "priority"
+
+    def decide(self, ctx: DecisionContext) -> Decision:
+        matches = goal_match_degrees(ctx)
+        goal = _goal_decision(ctx, matches)
+        if goal is not None:
+            return goal
+        ikg = ctx.ikg
+        ids = ikg.node_ids
+        if not ids:
+            return explore_nearest_frontier(ctx)
+        sigma_all = np.array([ikg.node(n)["sigma"] for n in ids], dtype=np.float64)
+        fre_all = g_fre(sigma_all)
+        cand, probs, degs, fres = [], [], [], []
+        for k, nid in enumerate(ids):
+            data = ikg.node(nid)
+            if data["visited"] or nid in ctx.excluded:
+                continue
+            p = ctx.prior(data["category"])
+            if p > ctx.cfg.tau or nid in matches:
+                cand.append(nid)
+                probs.append(p)
+                degs.append(matches.get(nid, (0.0, False))[0])
+                fres.append(fre_all[k])
+        if not cand:
+            return explore_nearest_frontier(ctx)
+        same = np.array([n in matches for n in cand])
+        gt = g_target(same, np.array(degs))
+        gd = g_dis(np.array([_dist(ctx, n) for n in cand]))
+        pr = priority(gt, np.array(fres), gd, np.array(probs))
+        best = int(np.argmax(pr))
+        nid = cand[best]
+        pos = ikg.node(nid)["position"]
+        return Decision("instance", nid, (float(pos[0]), float(pos[1])), float(pr[best]),
+                        reason=f"Eq. 5 best of {len(cand)} candidates",
+                        terms={"g_target": float(gt[best]), "g_fre": float(fres[best]),
+                               "g_dis": float(gd[best]), "P": float(probs[best])})
+
+
+class FallbackChainRule:
+    """The authors' code's fallback chain (for comparison with Eq. 5)."""
+
+    name = "fallback"
+
+    def decide(self, ctx: DecisionContext) -> Decision:
+        matches = goal_match_degrees(ctx)
+        goal = _goal_decision(ctx, matches)
+        if goal is not None:
+            return goal
+        ikg = ctx.ikg
+        best, best_key = None, None
+        for nid in ikg.node_ids:
+            data = ikg.node(nid)
+            if data["visited"] or nid in ctx.excluded:
+                continue
+            p = ctx.prior(data["category"])
+            if p >= ctx.cfg.tau:
+                key = (-p, _dist(ctx, nid), nid)
+                if best_key is None or key < best_key:
+                    best, best_key = nid, key
+        if best is not None:
+            pos = ikg.node(best)["position"]
+            return Decision("instance", best, (float(pos[0]), float(pos[1])), -best_key[0],
+                            reason="most correlated unvisited instance")
+        doors = [n for c in DOOR_CATEGORIES for n in ikg.nodes_of(c)
+                 if not ikg.node(n)["visited"] and n not in ctx.excluded]
+        if doors:
+            nid = min(doors, key=lambda n: (_dist(ctx, n), n))
+            pos = ikg.node(nid)["position"]
+            return Decision("instance", nid, (float(pos[0]), float(pos[1])), reason="door")
+        return explore_largest_frontier(ctx)
+
+
+def make_rule(name: str) -> DecisionRule:
+    """The rule named in ``decision.rule``."""
+    if name == "priority":
+        return PriorityRule()
+    if name == "fallback":
+        return FallbackChainRule()
+    raise ValueError(f"decision.rule must be 'priority' or 'fallback', got {name!r}")

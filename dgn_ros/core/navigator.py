@@ -1,0 +1,272 @@
+"""The DGN facade: one object that the simulator harness and the ROS decision node both drive.
+
+Loop: ``observe`` (fuse detections into the IKG and depth into the grid) -> ``decide`` (the
+decision rule, Sec. III-B) -> ``plan`` (A* + action compilation, Sec. III-C). ``step`` wraps the
+loop for a discrete-action agent and re-plans only when the sub-target is reached, the path
+became blocked, an action did not have its expected effect, or the goal was just recognised -
+"a new navigation decision is made only after the robot reaches an accessible point around the
+target".
+
+Ablations (Table III): ``use_ekg=False`` replaces P(c_i | c_target) with random prompts (one
+uniform random number per category and episode); ``use_ikg=False`` forgets every frame, so the
+decision sees only the instances in view and picks the most correlated one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from dgn_ros.core.actions import apply_action, compile_actions, path_to_poses
+from dgn_ros.core.astar import astar
+from dgn_ros.core.config import DGNConfig
+from dgn_ros.core.decision import (Decision, DecisionContext, DecisionRule, GoalDescription,
+                                   make_rule)
+from dgn_ros.core.ekg import ExternalKnowledgeGraph
+from dgn_ros.core.ikg import InternalKnowledgeGraph
+from dgn_ros.core.matching import KeypointMatcher, MutualNearestNeighbourMatcher
+from dgn_ros.core.observation import InstanceObservation
+from dgn_ros.core.occupancy import OccupancyGrid
+from dgn_ros.core.vocabulary import coco_to_thor
+
+
+@dataclass
+class PlannedPath:
+    """A path to a decision's target: grid cells, follower poses, discrete actions, metres."""
+
+    cells: list[tuple[int, int]]
+    poses: list[tuple[float, float, float]]
+    actions: list[str]
+    length: float
+    decision: Decision
+    goal_xy: tuple[float, float] = (0.0, 0.0)   # the reached cell (the approach point)
+
+
+@dataclass
+class _StepState:
+    queue: list[str] = field(default_factory=list)
+    expected_pose: tuple[float, float, float] | None = None
+    plan: PlannedPath | None = None
+    idle_turns: int = 0
+
+
+class Navigator:
+    """DGN on top of the core modules (see the module docstring)."""
+
+    def __init__(self, config: DGNConfig, ekg: ExternalKnowledgeGraph,
+                 matcher: KeypointMatcher | None = None, rule: DecisionRule | None = None):
+        self.cfg = config
+        self.ekg = ekg
+        self.matcher = matcher or MutualNearestNeighbourMatcher(config.matching.ratio)
+        self.rule = rule or make_rule(config.decision.rule)
+        self.use_ekg = config.navigator.use_ekg
+        self.use_ikg = config.navigator.use_ikg
+        self._episode = 0
+        self.goal: GoalDescription | None = None
+        self.reset()
+
+    # ---- episode --------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget the map and the IKG (a new episode / environment); the EKG is kept."""
+        self.ikg = InternalKnowledgeGraph(self.ekg.categories, self.cfg.ikg, self.matcher)
+        self.grid: OccupancyGrid | None = None
+        self.excluded: set[int] = set()
+        self.explored_xy: list[tuple[float, float]] = []
+        self._state = _StepState()
+        self._at_goal_approach = False
+        self._episode += 1
+        rng = np.random.default_rng([self.cfg.decision.random_seed, self._episode])
+        self._random_prior = dict(zip(self.ekg.categories, rng.random(len(self.ekg.categories))))
+
+    def set_goal(self, goal: GoalDescription) -> None:
+        cat = coco_to_thor(goal.category, set(self.ekg.categories)) or goal.category
+        self.goal = GoalDescription(cat, goal.keypoints, goal.descriptors)
+        self._state = _StepState()
+        self._at_goal_approach = False
+
+    def prior(self, category: str) -> float:
+        """P(category | goal category), or the random prompt of the w/o-EKG ablation."""
+        if self.goal is None:
+            raise RuntimeError("set_goal() must be called before deciding")
+        if not self.use_ekg:
+            return float(self._random_prior.get(category, 0.0))
+        return self.ekg.prob(category, self.goal.category)
+
+    def finish_episode(self) -> list[str]:
+        """Online EKG update from this episode's IKG (Sec. III-A.4); returns updated rows."""
+        if not (self.cfg.ekg.online_update and self.use_ikg and self.use_ekg):
+            return []
+        self.ikg.refresh_edges(self.grid)
+        return self.ekg.update_from_ikg(self.ikg, self.cfg.ekg.update_rate,
+                                        self.cfg.ekg.neighbour_radius_m,
+                                        self.cfg.ekg.smoothing)
+
+    # ---- perception -----------------------------------------------------------------------
+
+    def observe(self, observations: Sequence[InstanceObservation],
+                depth_m: np.ndarray | None = None, K: np.ndarray | None = None,
+                T_map_camera: np.ndarray | None = None,
+                robot_pose_xyyaw: Sequence[float] | None = None,
+                stamp: float = 0.0) -> list[int]:
+        """Fuse one frame: depth into the grid (when given), detections into the IKG."""
+        if robot_pose_xyyaw is not None and self.grid is None:
+            self.grid = OccupancyGrid.around(float(robot_pose_xyyaw[0]),
+                                             float(robot_pose_xyyaw[1]), self.cfg.grid)
+        if depth_m is not None:
+            if K is None or T_map_camera is None:
+                raise ValueError("observe(): depth_m needs K and T_map_camera")
+            if self.grid is None:
+                T = np.asarray(T_map_camera, dtype=np.float64)
+                self.grid = OccupancyGrid.around(T[0, 3], T[1, 3], self.cfg.grid)
+            self.grid.integrate_depth(depth_m, K, T_map_camera)
+        known = set(self.ekg.categories)
+        obs = []
+        for ob in observations:
+            cat = coco_to_thor(ob.category, known)
+            if cat is None:
+                continue  # no household counterpart: the EKG cannot use it
+            if cat != ob.category:
+                ob = InstanceObservation(cat, ob.score, ob.bbox, ob.position, ob.keypoints,
+                                         ob.descriptors, ob.stamp, ob.instance_hint)
+            obs.append(ob)
+        if not self.use_ikg:
+            self.ikg = InternalKnowledgeGraph(self.ekg.categories, self.cfg.ikg, self.matcher)
+            self.excluded = set()
+        robot_xy = None if robot_pose_xyyaw is None else robot_pose_xyyaw[:2]
+        return self.ikg.add_observations(obs, self.grid, robot_xy, stamp)
+
+    # ---- decision + planning --------------------------------------------------------------
+
+    def decide(self, robot_pose: Sequence[float]) -> Decision:
+        if self.goal is None:
+            raise RuntimeError("set_goal() must be called before decide()")
+        ctx = DecisionContext(self.ikg, self.goal, self.prior,
+                              (float(robot_pose[0]), float(robot_pose[1])), self.grid,
+                              self.cfg.decision, self.matcher, self._at_goal_approach,
+                              frozenset(self.excluded), tuple(self.explored_xy))
+        return self.rule.decide(ctx)
+
+    def _blocked(self) -> np.ndarray:
+        assert self.grid is not None
+        p = self.cfg.planning
+        return self.grid.inflated(p.robot_radius_m, p.unknown_is_blocked)
+
+    def plan(self, robot_pose: Sequence[float], decision: Decision) -> PlannedPath | None:
+        """A* from the robot to the decision's target (any free cell within the approach
+        radius for an instance); ``None`` when nothing reachable was found."""
+        if decision.target_xy is None or decision.kind in ("done", "none"):
+            return None
+        p = self.cfg.planning
+        x, y = float(robot_pose[0]), float(robot_pose[1])
+        if self.grid is None:
+            self.grid = OccupancyGrid.around(x, y, self.cfg.grid)
+        tx, ty = decision.target_xy
+        self.grid.ensure_contains(min(x, tx), min(y, ty), max(x, tx), max(y, ty))
+        blocked = self._blocked()
+        start = self.grid.world_to_cell(x, y)
+        goal = self.grid.world_to_cell(tx, ty)
+        res = self.grid.resolution
+        if decision.kind == "instance":
+            radii = np.arange(p.approach_radius_m, p.max_approach_radius_m + 1e-9, 0.5)
+            if len(radii) == 0 or radii[-1] < p.max_approach_radius_m - 1e-9:
+                radii = np.append(radii, p.max_approach_radius_m)
+        else:
+            radii = np.array([max(p.robot_radius_m, res)])
+        for r in radii:
+            path, cost = astar(blocked, start, goal, goal_radius=float(r) / res)
+            if path is not None:
+                break
+        else:
+            return None
+        xy = self.grid.cells_to_world(np.array(path))
+        xy[0] = (x, y)
+        actions = compile_actions(xy, robot_pose, p.move_step_m, p.rotate_step_deg,
+                                  p.allow_strafe, max_actions=p.max_actions)
+        return PlannedPath(list(path), path_to_poses(xy), actions, float(cost) * res, decision,
+                           (float(xy[-1, 0]), float(xy[-1, 1])))
+
+    # ---- discrete-action agent ------------------------------------------------------------
+
+    def _path_blocked(self, plan: PlannedPath) -> bool:
+        blocked = self._blocked()
+        cells = np.array(plan.cells[1:], dtype=np.int64).reshape(-1, 2)
+        inside = ((cells[:, 0] >= 0) & (cells[:, 0] < blocked.shape[0]) &
+                  (cells[:, 1] >= 0) & (cells[:, 1] < blocked.shape[1]))
+        return bool(np.any(blocked[cells[inside, 0], cells[inside, 1]]))
+
+    def step(self, observations: Sequence[InstanceObservation], depth_m: np.ndarray | None,
+             K: np.ndarray | None, T_map_camera: np.ndarray | None,
+             robot_pose: Sequence[float], stamp: float = 0.0) -> str:
+        """Observe, then return the next discrete action (``"Done"`` ends the episode)."""
+        self.observe(observations, depth_m, K, T_map_camera, robot_pose, stamp)
+        st = self._state
+        p = self.cfg.planning
+        pose = (float(robot_pose[0]), float(robot_pose[1]), float(robot_pose[2]))
+        replan = not st.queue or st.plan is None
+        if not replan and st.expected_pose is not None:
+            ex = st.expected_pose
+            off = math.hypot(pose[0] - ex[0], pose[1] - ex[1])
+            dyaw = abs(math.atan2(math.sin(pose[2] - ex[2]), math.cos(pose[2] - ex[2])))
+            replan = off > 0.5 * p.move_step_m or dyaw > math.radians(10)
+        if not replan and st.plan is not None:
+            if not st.plan.decision.is_goal and self._goal_now_visible(pose):
+                replan = True
+            elif self._path_blocked(st.plan):
+                replan = True
+        if not replan:
+            return self._emit(pose)
+        if st.plan is not None and not st.queue:
+            self._reached(st.plan)
+        for _ in range(4):  # a reached target may need another decision at once
+            decision = self.decide(pose)
+            if decision.kind == "done":
+                st.plan, st.queue = None, []
+                return "Done"
+            if decision.kind == "none":
+                break
+            plan = self.plan(pose, decision)
+            if plan is None:  # unreachable: never pick it again
+                if decision.node_id is not None:
+                    self.excluded.add(decision.node_id)
+                    continue
+                if decision.target_xy is not None:
+                    self.explored_xy.append(decision.target_xy)
+                    continue
+                break
+            if not plan.actions:
+                self._reached(plan)
+                continue
+            st.plan, st.queue, st.idle_turns = plan, list(plan.actions), 0
+            return self._emit(pose)
+        # nothing to go to: look around, then give up
+        st.plan, st.queue = None, []
+        st.idle_turns += 1
+        if st.idle_turns > int(round(360.0 / p.rotate_step_deg)):
+            return "Done"
+        st.expected_pose = apply_action(pose, "RotateLeft", p.move_step_m, p.rotate_step_deg)
+        return "RotateLeft"
+
+    def _goal_now_visible(self, pose: tuple[float, float, float]) -> bool:
+        d = self.decide(pose)
+        return d.is_goal
+
+    def _reached(self, plan: PlannedPath) -> None:
+        dec = plan.decision
+        if dec.kind == "explore":
+            self.explored_xy.append(plan.goal_xy)
+        if dec.kind == "instance" and dec.node_id is not None and dec.node_id in self.ikg.graph:
+            if dec.is_goal:
+                self._at_goal_approach = True
+            else:
+                self.ikg.mark_visited(dec.node_id)
+
+    def _emit(self, pose: tuple[float, float, float]) -> str:
+        st = self._state
+        act = st.queue.pop(0)
+        p = self.cfg.planning
+        st.expected_pose = apply_action(pose, act, p.move_step_m, p.rotate_step_deg)
+        return act

@@ -1,0 +1,44 @@
+import pytest
+
+from dgn_ros.core.config import ConfigError, DGNConfig, load_config
+
+
+def test_shipped_config_equals_defaults(cfg):
+    assert cfg == DGNConfig()
+
+
+def test_overrides_nested_and_dotted(tmp_path):
+    c = load_config(overrides={"decision": {"tau": 0.2}, "planning.robot_radius_m": 0.35})
+    assert c.decision.tau == 0.2 and c.planning.robot_radius_m == 0.35
+
+
+@pytest.mark.parametrize("text, key", [
+    ("ikg:\n  robot_sise_m: 0.4\n", "ikg.robot_sise_m"),
+    ("decision:\n  tau: high\n", "decision.tau"),
+    ("decision:\n  tau: 1.5\n", "decision.tau"),
+    ("grid:\n  pixel_stride: 2.5\n", "grid.pixel_stride"),
+    ("decision:\n  rule: greedy\n", "decision.rule"),
+    ("navigator:\n  use_ekg: 1\n", "navigator.use_ekg"),
+    ("bogus: {}\n", "bogus"),
+    ("ikg: 3\n", "ikg"),
+])
+def test_bad_values_name_the_key(tmp_path, text, key):
+    p = tmp_path / "bad.yaml"
+    p.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load_config(p)
+    assert key in str(err.value) and str(p) in str(err.value)
+
+
+def test_cross_check_heights(tmp_path):
+    p = tmp_path / "h.yaml"
+    p.write_text("grid:\n  obstacle_min_height_m: 1.0\n  obstacle_max_height_m: 0.5\n")
+    with pytest.raises(ConfigError, match="obstacle_max_height_m"):
+        load_config(p)
+
+
+def test_damaged_yaml(tmp_path):
+    p = tmp_path / "d.yaml"
+    p.write_text("ikg: [unclosed\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(p)

@@ -1,0 +1,146 @@
+import math
+
+import networkx as nx
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from dgn_ros.core.actions import apply_action, compile_actions, path_to_poses
+from dgn_ros.core.astar import astar, path_length_cells
+from dgn_ros.core.config import GridConfig
+from dgn_ros.core.occupancy import OccupancyGrid, dilate
+
+
+def _dijkstra_cost(blocked, start, goal):
+    g = nx.Graph()
+    h, w = blocked.shape
+    for r in range(h):
+        for c in range(w):
+            if blocked[r, c]:
+                continue
+            for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+                rr, cc = r + dr, c + dc
+                if not (0 <= rr < h and 0 <= cc < w) or blocked[rr, cc]:
+                    continue
+                if dr and dc and (blocked[r + dr, c] or blocked[r, c + dc]):
+                    continue
+                g.add_edge((r, c), (rr, cc), weight=math.sqrt(2) if dr and dc else 1.0)
+    try:
+        return nx.dijkstra_path_length(g, start, goal)
+    except (nx.NetworkXNoPath, nx.NodeNotFound):
+        return math.inf
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(3, 18), st.integers(3, 18), st.floats(0.0, 0.45), st.integers(0, 10_000))
+def test_astar_cost_equals_dijkstra(h, w, density, seed):
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((h, w)) < density
+    start, goal = (0, 0), (h - 1, w - 1)
+    blocked[start] = blocked[goal] = False
+    path, cost = astar(blocked, start, goal)
+    ref = _dijkstra_cost(blocked, start, goal)
+    if math.isinf(ref):
+        assert path is None and math.isinf(cost)
+    else:
+        assert cost == pytest.approx(ref)
+        assert path[0] == start and path[-1] == goal
+        assert path_length_cells(path) == pytest.approx(cost)
+        assert not any(blocked[r, c] for r, c in path)
+
+
+def test_astar_hand_case_and_goal_radius():
+    blocked = np.zeros((5, 5), bool)
+    blocked[1:4, 2] = True  # a wall: go around
+    path, cost = astar(blocked, (2, 0), (2, 4))
+    # no corner cutting: (2,0)-(1,1)-(0,1)-(0,2)-(0,3)-(1,4)-(2,4)
+    assert cost == pytest.approx(4 + 2 * math.sqrt(2))
+    blocked[2, 4] = True  # the goal itself is an obstacle: reach a cell within 1.5 cells
+    path, cost = astar(blocked, (2, 0), (2, 4), goal_radius=1.5)
+    assert path is not None and math.hypot(path[-1][0] - 2, path[-1][1] - 4) <= 1.5
+    assert astar(blocked, (2, 0), (2, 4))[0] is None
+
+
+def test_astar_bad_input():
+    with pytest.raises(ValueError, match="start"):
+        astar(np.zeros((3, 3), bool), (5, 5), (0, 0))
+
+
+def test_dilate_disk():
+    m = np.zeros((7, 7), bool)
+    m[3, 3] = True
+    d = dilate(m, 2.0)
+    assert d.sum() == 13 and d[1, 3] and not d[1, 2]
+
+
+def test_grid_grows_and_keeps_alignment():
+    g = OccupancyGrid(0.1, (0.0, 0.0), (10, 10), GridConfig(grow_margin_m=0.5))
+    g.mark_obstacles(np.array([[0.55, 0.55]]))
+    assert g.occupied()[g.world_to_cell(0.55, 0.55)]
+    g.mark_obstacles(np.array([[-2.0, 3.0]]))
+    assert g.origin[0] <= -2.0 and g.occupied()[g.world_to_cell(0.55, 0.55)]
+    assert g.occupied()[g.world_to_cell(-2.0, 3.0)]
+    r, c = g.world_to_cell(0.55, 0.55)
+    assert g.cell_to_world(r, c) == pytest.approx((0.55, 0.55))
+
+
+def _camera_pose(x, y, z, yaw):
+    """T_map_camera of an optical frame at (x, y, z) looking along map yaw (level)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    # optical axes in map: z_opt = forward, x_opt = -left (right), y_opt = -up
+    R = np.array([[s, 0.0, c], [-c, 0.0, s], [0.0, -1.0, 0.0]])
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def test_integrate_depth_wall_and_floor():
+    # a synthetic camera 1 m high looking along +x at a wall 3 m away
+    h, w, f = 60, 80, 40.0
+    K = np.array([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1]])
+    v, u = np.mgrid[0:h, 0:w].astype(float)
+    ray_down = (v + 0.5 - h / 2) / f        # y_opt component per unit z
+    depth = np.full((h, w), 3.0)
+    t_floor = 1.0 / np.maximum(ray_down, 1e-9)  # depth at which the ray hits the floor
+    floor = (ray_down > 0) & (t_floor < 3.0)
+    depth[floor] = t_floor[floor]
+    g = OccupancyGrid.around(0.0, 0.0, GridConfig(pixel_stride=2))
+    g.integrate_depth(depth, K, _camera_pose(0, 0, 1.0, 0.0))
+    wall = g.world_to_cell(3.02, 0.0)
+    assert g.occupied()[wall]
+    assert g.free()[g.world_to_cell(1.5, 0.0)]
+    assert g.unknown()[g.world_to_cell(-2.0, 0.0)]
+    assert len(g.frontiers(1)) >= 1
+    with pytest.raises(ValueError, match="K must be 3x3"):
+        g.integrate_depth(depth, np.eye(2), np.eye(4))
+
+
+def test_actions_hand_cases():
+    assert apply_action((0, 0, 0), "MoveLeft") == pytest.approx((0, 0.25, 0))
+    assert apply_action((0, 0, 0), "RotateRight")[2] == pytest.approx(-math.pi / 2)
+    # straight ahead 1 m: four MoveAhead
+    assert compile_actions([(0, 0), (1.0, 0)], (0, 0, 0)) == ["MoveAhead"] * 4
+    # target behind: turn twice, then move
+    acts = compile_actions([(0, 0), (-1.0, 0)], (0, 0, 0))
+    assert acts[:2] in (["RotateLeft"] * 2, ["RotateRight"] * 2) and acts[2:] == ["MoveAhead"] * 4
+    with pytest.raises(ValueError, match="unknown action"):
+        apply_action((0, 0, 0), "Jump")
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(-3, 3), st.floats(-3, 3)), min_size=1, max_size=5),
+       st.sampled_from([0.0, math.pi / 2, math.pi, -math.pi / 2]), st.booleans())
+def test_compiled_actions_reach_the_path_end(points, yaw, strafe):
+    path = np.array([(0.0, 0.0)] + points)
+    acts = compile_actions(path, (0.0, 0.0, yaw), allow_strafe=strafe, max_actions=2000)
+    pose = (0.0, 0.0, yaw)
+    for a in acts:
+        pose = apply_action(pose, a)
+    assert math.hypot(pose[0] - path[-1, 0], pose[1] - path[-1, 1]) <= 0.25 * 0.75 + 0.18
+
+
+def test_path_to_poses():
+    poses = path_to_poses(np.array([(0, 0), (1, 0), (2, 0), (2, 1)]))
+    assert [p[:2] for p in poses] == [(0, 0), (2, 0), (2, 1)]
+    assert poses[0][2] == pytest.approx(0.0) and poses[1][2] == pytest.approx(math.pi / 2)

@@ -1,0 +1,248 @@
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from dgn_ros.core.actions import apply_action
+from dgn_ros.core.config import DecisionConfig, IKGConfig, load_config
+from dgn_ros.core.decision import (DecisionContext, FallbackChainRule, GoalDescription,
+                                   PriorityRule, g_dis, g_fre, g_target, priority)
+from dgn_ros.core.features import external_features
+from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph, ObservationError
+from dgn_ros.core.matching import MutualNearestNeighbourMatcher, match_degree
+from dgn_ros.core.navigator import Navigator
+from dgn_ros.core.observation import InstanceObservation
+from dgn_ros.core.occupancy import OccupancyGrid
+from dgn_ros.core.vocabulary import coco_to_thor
+
+CATS = ["Bed", "Chair", "Pillow", "Sofa", "Toilet"]
+
+
+def ob(cat, xyz, desc=None, stamp=0.0):
+    d = np.zeros((0, 0), np.float32) if desc is None else desc
+    kp = np.zeros((d.shape[0], 2), np.float32)
+    return InstanceObservation(cat, 0.9, (0, 0, 1, 1), np.array(xyz, float), kp, d, stamp)
+
+
+def test_fext_eq2_hand_computed():
+    pos = np.array([[0, 0, 0], [0.3, 0.4, 0], [0.6, 0, 0], [5, 5, 0]], float)
+    f = external_features(pos, [0, 1, 1, 1], 2, robot_size_m=0.4)  # cut-off 2S = 0.8
+    assert f[0, 1] == pytest.approx(0.5 + 0.6)   # two chairs within 0.8, the far one not
+    assert f[1, 0] == pytest.approx(0.5) and f[1, 1] == pytest.approx(0.5)
+    assert f[3].sum() == 0
+
+
+def test_eq3_and_obstacle_fraction():
+    ikg = InternalKnowledgeGraph(CATS, IKGConfig(reachability_lambda=0.6,
+                                                 endpoint_clearance_m=0.0))
+    assert ikg.reachability_weight(2.0, 0.5) == pytest.approx(0.4 * 2.0 + 0.6 * 0.5)
+    g = OccupancyGrid(0.1, (0.0, 0.0), (20, 40))
+    g.mark_obstacles(np.array([[x, 1.05] for x in np.arange(1.05, 2.0, 0.1)]))  # 1 m of wall
+    o = ikg.obstacle_fraction(np.array([0.05, 1.05]), np.array([[3.95, 1.05]]), g)
+    assert o[0] == pytest.approx(1.0 / 3.9, abs=0.03)
+
+
+def test_matcher_and_degree():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(50, 32)).astype(np.float32)
+    perm = rng.permutation(50)
+    b = a[perm] + 0.01 * rng.normal(size=(50, 32)).astype(np.float32)
+    m = MutualNearestNeighbourMatcher(0.8).match(a, b)
+    assert len(m) == 50 and np.all(perm[m[:, 1]] == m[:, 0])
+    assert match_degree(m, 50, 80) == 1.0
+    assert len(MutualNearestNeighbourMatcher().match(a, rng.normal(size=(50, 32)))) < 10
+
+
+def test_association_and_new_nodes():
+    rng = np.random.default_rng(1)
+    d1, d2 = rng.normal(size=(40, 16)).astype(np.float32), rng.normal(size=(40, 16)).astype(
+        np.float32)
+    ikg = InternalKnowledgeGraph(CATS)
+    ids = ikg.add_observations([ob("Chair", (1, 0, 0.4), d1), ob("Bed", (3, 0, 0.3))])
+    assert ids == [0, 1] and ikg.graph.has_edge(0, 1)
+    # same chair again, slightly moved: updated; a look-alike-less chair next to it: new node
+    ids = ikg.add_observations([ob("Chair", (1.1, 0, 0.4), d1 + 0.01),
+                                ob("Chair", (1.3, 0, 0.4), d2)])
+    assert ids[0] == 0 and ids[1] == 2
+    assert ikg.node(0)["sigma"] == 2
+    assert ikg.node(0)["position"][0] == pytest.approx(1.05)
+    with pytest.raises(ObservationError, match="position"):
+        ikg.add_observations([ob("Chair", (np.nan, 0, 0))])
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(CATS), st.floats(-20, 20), st.floats(-20, 20)),
+                min_size=1, max_size=8), st.integers(0, 1000))
+def test_association_stable_under_reobservation(items, seed):
+    rng = np.random.default_rng(seed)
+    frame = [ob(c, (x, y, 0.5), rng.normal(size=(20, 8)).astype(np.float32))
+             for c, x, y in items]
+    ikg = InternalKnowledgeGraph(CATS)
+    first = ikg.add_observations(frame, stamp=0.0)
+    n = len(ikg)
+    for t in range(1, 3):
+        again = ikg.add_observations(frame, stamp=float(t))
+        assert again == first and len(ikg) == n
+
+
+def _random_ikg(seed):
+    rng = np.random.default_rng(seed)
+    ikg = InternalKnowledgeGraph(CATS)
+    g = OccupancyGrid(0.1, (-5.0, -5.0), (100, 100))
+    g.mark_obstacles(rng.uniform(-4, 4, size=(50, 2)))
+    for t in range(4):
+        frame = [ob(CATS[rng.integers(5)], (*rng.uniform(-4, 4, 2), 0.5),
+                    rng.normal(size=(int(rng.integers(0, 12)), 8)).astype(np.float32))
+                 for _ in range(int(rng.integers(1, 6)))]
+        ikg.add_observations(frame, g, (0.0, 0.0), stamp=float(t))
+    ikg.mark_visited(0)
+    return ikg
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 10_000))
+def test_ikg_save_load_identity(tmp_path_factory, seed):
+    ikg = _random_ikg(seed)
+    p = tmp_path_factory.mktemp("ikg") / "g.json"
+    ikg.save(p)
+    back = InternalKnowledgeGraph.load(p)
+    assert back.to_dict() == ikg.to_dict()
+    for nid in ikg.node_ids:
+        for key in ("f_ext", "keypoints", "descriptors", "position"):
+            assert np.array_equal(back.node(nid)[key], ikg.node(nid)[key])
+
+
+def test_ikg_bad_files(tmp_path):
+    ikg = _random_ikg(3)
+    d = ikg.to_dict()
+    p = tmp_path / "g.json"
+    p.write_text(json.dumps(dict(d, version=0)))
+    with pytest.raises(IKGFormatError, match="version"):
+        InternalKnowledgeGraph.load(p)
+    p.write_text(json.dumps(d)[:300])
+    with pytest.raises(IKGFormatError, match="damaged"):
+        InternalKnowledgeGraph.load(p)
+    d["nodes"][0]["f_ext"]["data"] = "AAAA"
+    p.write_text(json.dumps(d))
+    with pytest.raises(IKGFormatError, match=r"nodes\[0\]"):
+        InternalKnowledgeGraph.load(p)
+
+
+def test_eq5_eq6_terms_hand_computed():
+    assert np.allclose(g_fre([1, 2, 4]), [-0.25, -0.5, -1.0])
+    assert np.allclose(g_dis([1.0, 4.0]), [0.25, 1.0])
+    assert np.allclose(g_target([True, False], [0.5, 0.9]), [0.75, 0.0])
+    assert priority(0.75, -0.25, 0.5, 0.2) == pytest.approx(1.2)
+
+
+def _ctx(ikg, goal, prior, robot=(0.0, 0.0), **kw):
+    return DecisionContext(ikg, goal, prior, robot, None, DecisionConfig(**kw),
+                           MutualNearestNeighbourMatcher())
+
+
+def test_crafted_scene_priority_picks_known_instance(shipped_ekg):
+    # goal: a Pillow. In view: a Sofa 2 m away and a Bed 4 m away, a Toilet (unrelated).
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    ikg.add_observations([ob("Sofa", (2, 0, 0.4)), ob("Bed", (0, 4, 0.3)),
+                          ob("Toilet", (-3, 0, 0.4))])
+    goal = GoalDescription("Pillow")
+    prior = lambda c: shipped_ekg.prob(c, "Pillow")
+    d = PriorityRule().decide(_ctx(ikg, goal, prior))
+    # Sofa: P=.13 + g_dis .5 ; Bed: P=.21 + g_dis 1 ; Toilet below tau
+    assert d.kind == "instance" and d.node_id == 1
+    assert d.terms["g_dis"] == pytest.approx(1.0)
+    ikg.mark_visited(1)
+    assert PriorityRule().decide(_ctx(ikg, goal, prior)).node_id == 0
+    ikg.mark_visited(0)
+    assert PriorityRule().decide(_ctx(ikg, goal, prior)).kind == "none"  # no map to explore
+
+
+def test_goal_match_needs_keypoints_and_gives_done(shipped_ekg):
+    rng = np.random.default_rng(5)
+    goal_desc = rng.normal(size=(40, 16)).astype(np.float32)
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    ikg.add_observations([ob("Chair", (3, 0, 0.4), rng.normal(size=(40, 16)).astype(np.float32)),
+                          ob("Chair", (0, 3, 0.4), goal_desc + 0.01)])
+    goal = GoalDescription("Chair", np.zeros((40, 2)), goal_desc)
+    prior = lambda c: shipped_ekg.prob(c, "Chair")
+    for rule in (PriorityRule(), FallbackChainRule()):
+        d = rule.decide(_ctx(ikg, goal, prior))
+        assert d.is_goal and d.node_id == 1 and d.kind == "instance"
+        assert rule.decide(_ctx(ikg, goal, prior, robot=(0.0, 2.5))).kind == "done"
+
+
+def test_fallback_prefers_most_correlated(shipped_ekg):
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    ikg.add_observations([ob("Sofa", (2, 0, 0.4)), ob("Bed", (0, 4, 0.3))])
+    prior = lambda c: shipped_ekg.prob(c, "Pillow")
+    d = FallbackChainRule().decide(_ctx(ikg, GoalDescription("Pillow"), prior))
+    assert d.node_id == 1  # P(Bed|Pillow) > P(Sofa|Pillow)
+
+
+def test_vocabulary():
+    assert coco_to_thor("couch") == "Sofa" and coco_to_thor("tvmonitor") == "Television"
+    assert coco_to_thor("person") is None and coco_to_thor("Sofa") == "Sofa"
+
+
+S = np.arange(-4.0, 4.0, 0.05)
+WALLS = np.concatenate([np.stack([S, np.full_like(S, v)], 1) for v in (-4.0, 3.95)] +
+                       [np.stack([np.full_like(S, v), S], 1) for v in (-4.0, 3.95)] +
+                       [np.stack([np.full(60, 1.0), np.linspace(-4, -1, 60)], 1)])
+XX, YY = np.meshgrid(np.arange(-3.9, 3.9, 0.05), np.arange(-3.9, 3.9, 0.05))
+FLOOR = np.stack([XX.ravel(), YY.ravel()], 1)
+
+
+def _sense(grid, pose, view):
+    """A crude range sensor: floor and walls within ``view`` metres become known."""
+    near = lambda pts: pts[np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) < view]
+    floor = near(FLOOR)
+    floor = floor[np.min(np.abs(floor[:, None, :] - WALLS[None, ::4, :]).max(2), 1) > 0.1]
+    grid.mark_free(floor)
+    for _ in range(3):
+        grid.mark_obstacles(near(WALLS))
+
+
+def _room_navigator(ekg, goal="Pillow", **over):
+    cfg = load_config(overrides=over)
+    nav = Navigator(cfg, ekg)
+    nav.set_goal(GoalDescription(goal))
+    nav.observe([], robot_pose_xyyaw=(0.0, 0.0, 0.0))
+    return nav
+
+
+def _run(nav, objs, view=3.0, steps=200):
+    pose = (0.0, 0.0, 0.0)
+    wall_grid = OccupancyGrid(0.1, (-5.0, -5.0), (100, 100))
+    wall_grid.mark_obstacles(WALLS)
+    for t in range(steps):
+        _sense(nav.grid, pose, view)
+        vis = [ob(c, p) for c, p in objs if math.hypot(p[0] - pose[0], p[1] - pose[1]) < view]
+        a = nav.step(vis, None, None, None, pose, stamp=float(t))
+        if a == "Done":
+            return pose, t
+        new = apply_action(pose, a)
+        if not wall_grid.occupied()[wall_grid.world_to_cell(new[0], new[1])]:
+            pose = new
+    return pose, steps
+
+
+def test_navigator_finds_goal_in_crafted_room(shipped_ekg, ekg):
+    objs = [("Bed", (2.5, -2.5, 0.3)), ("Pillow", (3.0, -3.0, 0.6)), ("Sofa", (-2.0, 2.0, 0.4)),
+            ("Toilet", (-3.0, -3.0, 0.4))]
+    nav = _room_navigator(ekg)
+    pose, t = _run(nav, objs)
+    assert t < 200 and math.hypot(pose[0] - 3.0, pose[1] + 3.0) <= 1.0
+    updated = nav.finish_episode()
+    assert "Pillow" in updated and np.allclose(nav.ekg.matrix.sum(1), 1.0)
+    assert not np.allclose(nav.ekg.matrix, shipped_ekg.matrix)
+
+
+@pytest.mark.parametrize("over", [{"decision.rule": "fallback"}, {"navigator.use_ekg": False},
+                                  {"navigator.use_ikg": False}])
+def test_navigator_variants_run(ekg, over):
+    objs = [("Bed", (2.5, -2.5, 0.3)), ("Pillow", (3.0, -3.0, 0.6)), ("Sofa", (-2.0, 2.0, 0.4))]
+    nav = _room_navigator(ekg, **over)
+    pose, t = _run(nav, objs, steps=150)
+    assert t <= 150
