@@ -18,6 +18,7 @@ CONSOLE_SCRIPTS = [
     "dgn-bag-play = dgn_ros.tools.bag_play:main",
     "dgn-bag-info = dgn_ros.tools.bag_info:main",
     "dgn-build-ekg = dgn_ros.core.ekg_builder:main",
+    "dgn-fetch-models = dgn_ros.perception.models.fetch:main",
     "ekg_node = dgn_ros.nodes.ekg_node:main",
 ]
 

@@ -1,0 +1,103 @@
+"""Typed, validated parameters of the perception module, loaded from ``config/perception.yaml``.
+
+Validation follows the core's rules (unknown key, wrong type, out of range → ``ConfigError``
+naming the file and the dotted key) and reuses its checker, so both files behave alike.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from dgn_ros.core.config import ConfigError, _build, _deep_merge, _nest, _range
+from dgn_ros.paths import config_dir
+
+DEFAULT_CONFIG_NAME = "perception.yaml"
+
+
+@dataclass
+class DetectorConfig:
+    """Which detector runs and how its raw output becomes detections."""
+
+    backend: Literal["yolov5", "yolov8", "nanodet", "ground_truth"] = "yolov5"
+    #: ONNX file; None takes the model ``make models`` built for the backend.
+    model: str | None = None
+    #: One class name per line; None takes the fetched model's (or the ONNX metadata's).
+    class_names: str | None = None
+    #: Network input side in pixels (0: take the model's fixed size).
+    input_size: int = field(default=416, metadata=_range(0, 4096))
+    score_threshold: float = field(default=0.25, metadata=_range(0.0, 1.0))
+    iou_threshold: float = field(default=0.45, metadata=_range(0.0, 1.0, lo_open=True))
+    max_detections: int = field(default=100, metadata=_range(1, 10000))
+    #: Keep the aspect ratio (pad) instead of stretching; None: the backend's default.
+    letterbox: bool | None = None
+    #: Ground-truth backend: fewest pixels for an instance to count as seen.
+    min_mask_pixels: int = field(default=50, metadata=_range(1, 10_000_000))
+
+
+@dataclass
+class KeypointConfig:
+    """Keypoint extractor for F_int."""
+
+    backend: Literal["xfeat", "orb", "akaze", "superpoint"] = "xfeat"
+    model: str | None = None
+    max_keypoints: int = field(default=2048, metadata=_range(1, 100_000))
+
+
+@dataclass
+class MatcherConfig:
+    """Mutual-nearest-neighbour matcher with Lowe's ratio test."""
+
+    ratio: float = field(default=0.9, metadata=_range(0.0, 1.0, lo_open=True))
+
+
+@dataclass
+class DepthConfig:
+    """How depth images are read and summarised per instance."""
+
+    #: Metres per unit of a 16UC1 image (0.001: millimetres; TUM files: 0.0002).
+    mm_scale: float = field(default=0.001, metadata=_range(0.0, 1.0, lo_open=True))
+    min_m: float = field(default=0.1, metadata=_range(0.0, 100.0))
+    max_m: float = field(default=10.0, metadata=_range(0.0, 1000.0, lo_open=True))
+    #: Side of the central box region used for the median, relative to the box.
+    central_fraction: float = field(default=0.5, metadata=_range(0.0, 1.0, lo_open=True))
+    min_valid_pixels: int = field(default=10, metadata=_range(1, 10_000_000))
+
+
+@dataclass
+class PerceptionConfig:
+    """All perception parameters."""
+
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    keypoints: KeypointConfig = field(default_factory=KeypointConfig)
+    matcher: MatcherConfig = field(default_factory=MatcherConfig)
+    depth: DepthConfig = field(default_factory=DepthConfig)
+    #: Robot size S of Eq. 1-2 (neighbours within 2 S count in F_ext), metres.
+    robot_size_m: float = field(default=0.2, metadata=_range(0.0, 10.0, lo_open=True))
+    #: onnxruntime intra-op threads (0: all cores).
+    threads: int = field(default=0, metadata=_range(0, 256))
+
+
+def load_perception_config(path: str | os.PathLike | None = None,
+                           overrides: dict[str, Any] | None = None) -> PerceptionConfig:
+    """Load and validate ``perception.yaml`` (default: the shipped one), then apply overrides."""
+    path = Path(path) if path is not None else config_dir() / DEFAULT_CONFIG_NAME
+    source = str(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{source}: cannot read config file ({exc.strerror})") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML ({exc})") from exc
+    data = data or {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: top level must be a mapping")
+    data = _deep_merge(data, _nest(overrides or {}, source="overrides"))
+    cfg = _build(PerceptionConfig, data, prefix="", source=source)
+    if cfg.depth.max_m <= cfg.depth.min_m:
+        raise ConfigError(f"{source}: depth.max_m must exceed depth.min_m")
+    return cfg
