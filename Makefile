@@ -61,8 +61,11 @@ test: setup
 bench-bags: setup
 	$(PY) benchmarks/bench_bags.py
 
+# Until the node graph lands (issue 6): dgn-eval on a few dev episodes → out/demo/
+# (results.md table, per-episode JSON, trajectory PNGs).
+DEMO_ARGS ?= --episodes 4 --max-houses 2 --agents oracle,random,dgn,dgn-no-ekg,dgn-no-ikg
 demo: setup
-	$(PY) -m dgn_ros.tools.demo
+	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/dgn-eval $(DEMO_ARGS) --workers 2 --out out/demo
 
 clean:
 	rm -rf $(VENV) build *.egg-info

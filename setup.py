@@ -19,6 +19,8 @@ CONSOLE_SCRIPTS = [
     "dgn-bag-info = dgn_ros.tools.bag_info:main",
     "dgn-build-ekg = dgn_ros.core.ekg_builder:main",
     "dgn-fetch-models = dgn_ros.perception.models.fetch:main",
+    "dgn-frames-to-bag = dgn_ros.tools.frames_to_bag:main",
+    "dgn-eval = dgn_ros.sim.eval_cli:main",
     "ekg_node = dgn_ros.nodes.ekg_node:main",
 ]
 

@@ -1,10 +1,10 @@
 # Perception parameters (dgn_ros/perception/config.py documents every key).
 detector:
-  backend: yolov5          # yolov5 (yolov3-tiny, fetched), yolov8 (bring yolov8n.onnx), nanodet, ground_truth
+  backend: nanodet         # nanodet (NanoDet-m, fetched), yolov5 (yolov3-tiny, fetched), yolov8 (bring yolov8n.onnx), ground_truth
   model: null              # null: the model `make models` built; or a path to your ONNX file
   class_names: null        # null: the fetched model's coco.names / the ONNX metadata
   input_size: 416
-  score_threshold: 0.25
+  score_threshold: 0.3
   iou_threshold: 0.45
   max_detections: 100
   letterbox: null

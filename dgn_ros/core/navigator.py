@@ -33,6 +33,9 @@ from dgn_ros.core.occupancy import OccupancyGrid
 from dgn_ros.core.vocabulary import coco_to_thor
 
 
+_MOVES = frozenset({"MoveAhead", "MoveLeft", "MoveRight", "MoveBack"})
+
+
 @dataclass
 class PlannedPath:
     """A path to a decision's target: grid cells, follower poses, discrete actions, metres."""
@@ -51,6 +54,8 @@ class _StepState:
     expected_pose: tuple[float, float, float] | None = None
     plan: PlannedPath | None = None
     idle_turns: int = 0
+    last_action: str | None = None
+    last_pose: tuple[float, float, float] | None = None
 
 
 class Navigator:
@@ -150,10 +155,31 @@ class Navigator:
                               frozenset(self.excluded), tuple(self.explored_xy))
         return self.rule.decide(ctx)
 
-    def _blocked(self) -> np.ndarray:
+    def _blocked(self, around_xy: tuple[float, float] | None = None) -> np.ndarray:
+        """Cells the robot may not enter: obstacles inflated by the robot radius.
+
+        With ``around_xy`` (the robot's position) the inflated-but-not-occupied cells within
+        ``robot_radius_m + resolution`` of it are cleared: the robot physically stands there,
+        so the inflation around it is over-conservative. Without this, a robot that ends up
+        within a radius of an obstacle (a bump, a tight doorway, 0.1 m discretisation) sits
+        in a pocket of blocked cells from which A* finds no path, every target is declared
+        unreachable and the episode ends in a premature Done.
+        """
         assert self.grid is not None
         p = self.cfg.planning
-        return self.grid.inflated(p.robot_radius_m, p.unknown_is_blocked)
+        blocked = self.grid.inflated(p.robot_radius_m, p.unknown_is_blocked)
+        if around_xy is not None:
+            res = self.grid.resolution
+            r, c = self.grid.world_to_cell(float(around_xy[0]), float(around_xy[1]))
+            k = int(math.ceil((p.robot_radius_m + res) / res))
+            r0, r1 = max(r - k, 0), min(r + k + 1, blocked.shape[0])
+            c0, c1 = max(c - k, 0), min(c + k + 1, blocked.shape[1])
+            if r0 < r1 and c0 < c1:
+                rr, cc = np.mgrid[r0:r1, c0:c1]
+                near = np.hypot(rr - r, cc - c) * res <= p.robot_radius_m + res
+                occ = self.grid.occupied()[r0:r1, c0:c1]
+                blocked[r0:r1, c0:c1] &= ~(near & ~occ)
+        return blocked
 
     def plan(self, robot_pose: Sequence[float], decision: Decision) -> PlannedPath | None:
         """A* from the robot to the decision's target (any free cell within the approach
@@ -166,7 +192,7 @@ class Navigator:
             self.grid = OccupancyGrid.around(x, y, self.cfg.grid)
         tx, ty = decision.target_xy
         self.grid.ensure_contains(min(x, tx), min(y, ty), max(x, tx), max(y, ty))
-        blocked = self._blocked()
+        blocked = self._blocked((x, y))
         start = self.grid.world_to_cell(x, y)
         goal = self.grid.world_to_cell(tx, ty)
         res = self.grid.resolution
@@ -191,8 +217,8 @@ class Navigator:
 
     # ---- discrete-action agent ------------------------------------------------------------
 
-    def _path_blocked(self, plan: PlannedPath) -> bool:
-        blocked = self._blocked()
+    def _path_blocked(self, plan: PlannedPath, robot_xy: tuple[float, float]) -> bool:
+        blocked = self._blocked(robot_xy)
         cells = np.array(plan.cells[1:], dtype=np.int64).reshape(-1, 2)
         inside = ((cells[:, 0] >= 0) & (cells[:, 0] < blocked.shape[0]) &
                   (cells[:, 1] >= 0) & (cells[:, 1] < blocked.shape[1]))
@@ -206,6 +232,9 @@ class Navigator:
         st = self._state
         p = self.cfg.planning
         pose = (float(robot_pose[0]), float(robot_pose[1]), float(robot_pose[2]))
+        if st.last_action in _MOVES and st.last_pose is not None and math.hypot(
+                pose[0] - st.last_pose[0], pose[1] - st.last_pose[1]) < 0.25 * p.move_step_m:
+            self._mark_bump(st.last_pose, st.last_action)
         replan = not st.queue or st.plan is None
         if not replan and st.expected_pose is not None:
             ex = st.expected_pose
@@ -215,7 +244,7 @@ class Navigator:
         if not replan and st.plan is not None:
             if not st.plan.decision.is_goal and self._goal_now_visible(pose):
                 replan = True
-            elif self._path_blocked(st.plan):
+            elif self._path_blocked(st.plan, pose[:2]):
                 replan = True
         if not replan:
             return self._emit(pose)
@@ -248,6 +277,7 @@ class Navigator:
         if st.idle_turns > int(round(360.0 / p.rotate_step_deg)):
             return "Done"
         st.expected_pose = apply_action(pose, "RotateLeft", p.move_step_m, p.rotate_step_deg)
+        st.last_action, st.last_pose = "RotateLeft", pose
         return "RotateLeft"
 
     def _goal_now_visible(self, pose: tuple[float, float, float]) -> bool:
@@ -269,4 +299,31 @@ class Navigator:
         act = st.queue.pop(0)
         p = self.cfg.planning
         st.expected_pose = apply_action(pose, act, p.move_step_m, p.rotate_step_deg)
+        st.last_action, st.last_pose = act, pose
         return act
+
+    def _mark_bump(self, pose: tuple[float, float, float], action: str) -> None:
+        """A move that left the robot where it was hit something the map does not show
+        (the camera looks ahead only, so a strafe goes into unseen space, and obstacles lower
+        than ``obstacle_min_height_m`` are never in the depth map). Record that obstacle -
+        a segment across the motion direction, as wide as the robot, just beyond the
+        robot's rim - with full confidence, so the planner stops re-issuing the same blocked
+        move (without this the robot re-plans the identical path and bumps until the step
+        limit)."""
+        if self.grid is None:
+            return
+        p = self.cfg.planning
+        x, y, yaw = pose
+        heading = yaw + {"MoveAhead": 0.0, "MoveLeft": math.pi / 2, "MoveRight": -math.pi / 2,
+                         "MoveBack": math.pi}[action]
+        ux, uy = math.cos(heading), math.sin(heading)
+        res = self.grid.resolution
+        # the obstacle lies between the robot's rim and one step beyond it; put it on the rim
+        # (occupied cells stay blocked even where the planner clears the inflation around the
+        # robot, see _blocked) so the move's next cell is blocked, the robot's own is not
+        d = p.robot_radius_m + 0.5 * res
+        offs = np.arange(-p.robot_radius_m, p.robot_radius_m + 1e-9, 0.5 * res)
+        pts = np.stack([x + d * ux - offs * uy, y + d * uy + offs * ux], axis=1)
+        hits = int(math.ceil(self.cfg.grid.max_log_odds / self.cfg.grid.hit_log_odds))
+        for _ in range(hits):
+            self.grid.mark_obstacles(pts)

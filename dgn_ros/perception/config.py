@@ -23,14 +23,16 @@ DEFAULT_CONFIG_NAME = "perception.yaml"
 class DetectorConfig:
     """Which detector runs and how its raw output becomes detections."""
 
-    backend: Literal["yolov5", "yolov8", "nanodet", "ground_truth"] = "yolov5"
+    #: nanodet (NanoDet-m, fetched; the default: far better than yolov3-tiny on indoor renders)
+    backend: Literal["yolov5", "yolov8", "nanodet", "ground_truth"] = "nanodet"
     #: ONNX file; None takes the model ``make models`` built for the backend.
     model: str | None = None
     #: One class name per line; None takes the fetched model's (or the ONNX metadata's).
     class_names: str | None = None
     #: Network input side in pixels (0: take the model's fixed size).
     input_size: int = field(default=416, metadata=_range(0, 4096))
-    score_threshold: float = field(default=0.25, metadata=_range(0.0, 1.0))
+    #: NanoDet-m scores of true indoor objects are mostly 0.3-0.7; at 0.25 false birds/cats creep in
+    score_threshold: float = field(default=0.3, metadata=_range(0.0, 1.0))
     iou_threshold: float = field(default=0.45, metadata=_range(0.0, 1.0, lo_open=True))
     max_detections: int = field(default=100, metadata=_range(1, 10000))
     #: Keep the aspect ratio (pad) instead of stretching; None: the backend's default.

@@ -383,7 +383,10 @@ class GroundTruthSegmentationDetector:
 
 
 #: detector backend → default fetched model (``make models``)
-DEFAULT_MODELS = {"yolov5": "yolov3-tiny"}  # NanoDet-m conversion (tfjs graph) not built yet
+DEFAULT_MODELS = {"yolov5": "yolov3-tiny", "nanodet": "nanodet-m"}
+#: the default backend: NanoDet-m finds chairs, beds and tables in the AI2-THOR renders where
+#: yolov3-tiny finds almost nothing (benchmarks/bench_perception.py, test_nanodet_*)
+DEFAULT_BACKEND = "nanodet"
 
 
 def make_detector(backend: str, model: str | os.PathLike | None = None,

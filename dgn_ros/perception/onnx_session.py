@@ -17,6 +17,9 @@ def open_session(model_path: str | os.PathLike, threads: int = 0) -> ort.Inferen
         raise ModelFileError(f"{path}: model file does not exist")
     opts = ort.SessionOptions()
     opts.log_severity_level = 3
+    # Detector and keypoint sessions run back to back in one process: spinning worker threads
+    # of one session would steal the cores the next one needs.
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
     if threads > 0:
         opts.intra_op_num_threads = int(threads)
         opts.inter_op_num_threads = 1

@@ -145,8 +145,9 @@ class BagReader:
 class BagWriter:
     """Writes a new MCAP bag folder; the folder appears complete only when closed.
 
-    The bag is written into ``<path>.partial`` and renamed on :meth:`close`, so that a crashed
-    recorder never leaves a folder that looks like a finished bag.
+    The bag is written into ``.<name>.partial/<name>`` beside it and moved into place on
+    :meth:`close`, so that a crashed recorder never leaves a folder that looks like a finished
+    bag (and the .mcap inside keeps the bag's own name).
     """
 
     def __init__(self, path: str | os.PathLike, overwrite: bool = False):
@@ -154,10 +155,11 @@ class BagWriter:
         if self.path.exists():
             if not overwrite:
                 raise BagError(f"bag {self.path}: already exists (use --overwrite)")
-        self._partial = self.path.with_name(self.path.name + ".partial")
-        if self._partial.exists():
-            shutil.rmtree(self._partial)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._staging = self.path.with_name(f".{self.path.name}.partial")
+        if self._staging.exists():
+            shutil.rmtree(self._staging)
+        self._staging.mkdir(parents=True)
+        self._partial = self._staging / self.path.name
         self._writer = Writer(self._partial, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._connections: dict[str, object] = {}
@@ -188,6 +190,7 @@ class BagWriter:
         if self.path.exists():
             shutil.rmtree(self.path)
         os.replace(self._partial, self.path)
+        self._staging.rmdir()
         return self.path
 
 

@@ -37,6 +37,11 @@ def yolo_files() -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
+def nanodet_files() -> dict[str, Path]:
+    return ensure_model("nanodet-m")
+
+
+@pytest.fixture(scope="session")
 def xfeat_path() -> Path:
     return ensure_model("xfeat")["onnx"]
 

@@ -71,6 +71,7 @@ def test_tum_office_static_points_are_consistent_across_frames(tum_pairs, xfeat_
 def test_yolo_pipeline_on_tum_office_runs_end_to_end(tum_pairs, yolo_files, xfeat_path,
                                                      load_rgb):
     cfg = load_perception_config(overrides={"depth.mm_scale": 0.0002,
+                                            "detector.backend": "yolov5",
                                             "detector.score_threshold": 0.08})
     perc = InstancePerception.from_config(cfg, TUM_K)
     rgb_path, dep_path = tum_pairs[16]
@@ -102,7 +103,7 @@ def test_depth_must_be_aligned_to_colour():
 
 def test_config_errors_name_the_key(tmp_path):
     cfg = load_perception_config()
-    assert cfg.detector.backend == "yolov5" and cfg.keypoints.backend == "xfeat"
+    assert cfg.detector.backend == "nanodet" and cfg.keypoints.backend == "xfeat"
     for override, pattern in [({"detector.bogus": 1}, "unknown key detector.bogus"),
                               ({"detector.score_threshold": "high"}, "must be a number"),
                               ({"keypoints.backend": "sift"}, "keypoints.backend must be one"),

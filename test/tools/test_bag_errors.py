@@ -10,7 +10,7 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from conftest import tool
+from ros_procs import tool
 from bag_fixtures import camera_messages, custom_messages, write_bag
 from dgn_ros.tools.bag_io import BagError, BagReader
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from rclpy.serialization import deserialize_message
 
-from conftest import tool
+from ros_procs import tool
 from bag_fixtures import camera_messages, custom_messages, read_bag, write_bag
 from dgn_ros.tools.msg_types import import_message_class
 

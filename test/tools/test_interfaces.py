@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import tool
+from ros_procs import tool
 
 HERE = Path(__file__).parent
 

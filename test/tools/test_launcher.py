@@ -10,7 +10,7 @@ import textwrap
 
 import pytest
 
-from conftest import REPO, tool
+from ros_procs import REPO, tool
 from bag_fixtures import custom_messages, write_bag
 from dgn_ros.tools.graph import GraphError, load_graph
 

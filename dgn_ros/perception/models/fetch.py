@@ -118,7 +118,9 @@ def build_nanodet(cache: str | os.PathLike | None) -> BuildResult:
 
     import onnxruntime as ort
 
-    session = ort.InferenceSession(data, providers=["CPUExecutionProvider"])
+    opts = ort.SessionOptions()
+    opts.log_severity_level = 3  # the transpose optimiser's shape-merge notes are harmless
+    session = ort.InferenceSession(data, sess_options=opts, providers=["CPUExecutionProvider"])
     # a normalised-image-like input: smooth structure plus noise, as the network sees photos
     rng = np.random.default_rng(0)
     shape = graph.inputs[input_name][0]

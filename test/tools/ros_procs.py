@@ -1,4 +1,4 @@
-"""Shared fixtures: an isolated ROS 2 environment per test graph, and process helpers.
+"""Process helpers and fixtures for the cross-process ROS tests (imported by conftest.py).
 
 Every test graph gets its own ROS_DOMAIN_ID and discovery on loopback only, so that DDS traffic
 never leaves this machine and concurrent graphs never see each other.
@@ -20,7 +20,7 @@ import pytest
 
 from dgn_ros.tools.ros_env import ros_environment
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.prefix) / "lib" / "dgn_ros"
 _domains = itertools.count()
 

@@ -1,0 +1,37 @@
+# dgn_ros simulator + evaluation harness (dgn_ros/sim/config.py documents every key).
+simulator:
+  width: 320              # paper: 600
+  height: 240             # paper: 600
+  hfov_deg: 90.0
+  camera_height_m: 0.9
+  camera_pitch_deg: 0.0
+  robot_radius_m: 0.2
+  robot_height_m: 1.0
+  floor_clearance_m: 0.05
+  step_m: 0.25
+  rotate_deg: 90.0
+  wall_thickness_m: 0.04
+  texture_px: 64
+  depth_max_m: 20.0
+episodes:
+  seed: 0
+  episodes_per_house: 5
+  grid_m: 0.25
+  success_distance_m: 1.0
+  goal_distance_m: 1.0
+  min_goal_pixels: 40
+  min_path_m: 1.0
+  max_steps: 500
+  target_categories: []   # empty: the COCO-covered AI2-THOR types (dgn_ros/core/vocabulary.py)
+perception:
+  min_pixels: 30
+  max_depth_m: 6.0
+  miss_rate: 0.2
+  false_positive_rate: 0.1
+  confusion_rate: 0.05
+evaluation:
+  workers: 2
+  agents: [oracle, random]
+  perception: gt
+  pictures: 10
+  agent_seed: 0

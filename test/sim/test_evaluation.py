@@ -1,0 +1,117 @@
+import gzip
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from dgn_ros.paths import data_dir
+from dgn_ros.sim import eval_cli
+from dgn_ros.sim.config import SimulatorConfig, config_from_dict
+from dgn_ros.sim.evaluation import HouseJob, run_house, spl, summarise
+from dgn_ros.sim.perception import GroundTruthPerception, NoisyPerception, to_observations
+from dgn_ros.sim.config import PerceptionConfig
+from dgn_ros.sim.house import parse_house
+from dgn_ros.sim.simulator import HouseSimulator
+from helpers import TEST_ASSETS, box_object, rect_house
+
+CFG = config_from_dict({"simulator": {"width": 64, "height": 48},
+                        "episodes": {"episodes_per_house": 2, "min_goal_pixels": 10}})
+
+
+def test_spl_formula():
+    assert spl(True, 2.0, 2.0) == 1.0
+    assert spl(True, 2.0, 4.0) == 0.5
+    assert spl(False, 2.0, 2.0) == 0.0
+    assert spl(True, 2.0, 1.0) == 1.0  # never above 1
+
+
+def test_oracle_spl_is_one_and_random_is_reproducible():
+    houses = str(data_dir() / "houses" / "dev.jsonl.gz")
+    out = run_house(HouseJob(houses, 2, ["oracle", "random"], CFG, count=2))
+    assert not out.skipped and len(out.episodes) == 2
+    oracle = [r for r in out.results if r.agent == "oracle"]
+    assert all(r.success for r in oracle)
+    assert all(r.spl == pytest.approx(1.0) for r in oracle)
+    assert all(r.path_length == pytest.approx(r.shortest_path_length) for r in oracle)
+    again = run_house(HouseJob(houses, 2, ["random"], CFG, episodes=out.episodes))
+    first = [r.actions for r in out.results if r.agent == "random"]
+    assert [r.actions for r in again.results] == first
+    (s_or, s_rand) = sorted(summarise(out.results), key=lambda s: s.agent)
+    assert s_or.success_rate == 100.0 and s_or.spl == pytest.approx(100.0)
+
+
+def test_ground_truth_and_noisy_perception():
+    rec = rect_house(objects=[box_object("Test_Box_1", 3.0, 2.0, 0.5)])
+    with HouseSimulator(parse_house(rec, 0, TEST_ASSETS), SimulatorConfig(width=64, height=48)) \
+            as sim:
+        sim.set_pose(2.0, 2.0, 0.0)
+        frame = sim.render()
+        dets = GroundTruthPerception(sim.instances).detect(frame)
+        assert [d.category for d in dets] == ["Chair"] and dets[0].instance_hint == 0
+        obs = to_observations(frame, dets)
+        # visible front face at x = 2.75; the median point lies on it, centred in y
+        assert obs[0].position[0] == pytest.approx(2.75, abs=0.02)
+        assert obs[0].position[1] == pytest.approx(2.0, abs=0.05)
+        assert NoisyPerception(sim.instances, PerceptionConfig(miss_rate=1.0)).detect(frame) == []
+        noisy = NoisyPerception(sim.instances, PerceptionConfig(false_positive_rate=5.0), seed=1)
+        fps = [d for _ in range(5) for d in noisy.detect(frame) if d.instance_hint == -1]
+        assert fps and all(d.score < 1 for d in fps)
+
+
+def test_cli_writes_table_pictures_and_counts_bad_house(tmp_path):
+    src = data_dir() / "houses" / "single-room.jsonl.gz"
+    with gzip.open(src, "rt") as f:
+        lines = [next(f) for _ in range(2)]
+    bad = json.loads(lines[1])
+    bad["objects"][0]["assetId"] = "Nope_1"
+    houses = tmp_path / "h.jsonl.gz"
+    with gzip.open(houses, "wt") as f:
+        f.write(lines[0] + json.dumps(bad) + "\n")
+    cfg = tmp_path / "sim.yaml"
+    cfg.write_text("simulator: {width: 64, height: 48}\n"
+                   "episodes: {episodes_per_house: 2, min_goal_pixels: 10}\n")
+    out = tmp_path / "out"
+    code = eval_cli.main(["--houses", str(houses), "--config", str(cfg), "--agents",
+                          "oracle,random", "--workers", "1", "--out", str(out), "--no-progress"])
+    assert code == 0
+    table = (out / "results.md").read_text()
+    assert "| oracle | 100.0 | 100.0 |" in table
+    assert "skipped houses: 1" in table and "house 1" in table and "Nope_1" in table
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary["skipped"]) == 1 and summary["episodes"] >= 1
+    pngs = sorted((out / "trajectories").glob("*.png"))
+    assert pngs and cv2.imread(str(pngs[0])) is not None
+    per_ep = sorted((out / "results" / "oracle").glob("*.json"))
+    assert len(per_ep) == summary["episodes"]
+    # rerunning the saved episodes reproduces the numbers
+    out2 = tmp_path / "out2"
+    assert eval_cli.main(["--houses", str(houses), "--config", str(cfg), "--agents", "random",
+                          "--episodes-file", str(out / "episodes.json"), "--out", str(out2),
+                          "--no-progress"]) == 0
+    a = json.loads((out / "summary.json").read_text())["summaries"]
+    b = json.loads((out2 / "summary.json").read_text())["summaries"]
+    assert [s for s in a if s["agent"] == "random"][0]["spl"] == b[0]["spl"]
+
+
+def test_cli_rejects_unknown_agent(tmp_path, capsys):
+    code = eval_cli.main(["--agents", "nope", "--out", str(tmp_path), "--no-progress"])
+    assert code == 2 and "unknown agent 'nope'" in capsys.readouterr().err
+
+
+def test_dgn_agents_run_on_the_core_navigator():
+    from dgn_ros.sim.agents import AGENTS, register_dgn_agents
+    from dgn_ros.sim.simulator import ACTIONS
+
+    assert set(register_dgn_agents()) == {"dgn", "dgn-no-ekg", "dgn-no-ikg"}
+    assert "dgn" in AGENTS
+    houses = str(data_dir() / "houses" / "single-room.jsonl.gz")
+    cfg = config_from_dict({"simulator": {"width": 64, "height": 48},
+                            "episodes": {"episodes_per_house": 1, "min_goal_pixels": 10,
+                                         "max_steps": 60}})
+    out = run_house(HouseJob(houses, 0, ["dgn"], cfg, count=1))
+    assert not out.skipped and len(out.results) == 1
+    r = out.results[0]
+    assert not r.error and set(r.actions) <= set(ACTIONS) and 0 < len(r.actions) <= 60
+    assert 0.0 <= r.spl <= 1.0 and r.decision_ms_mean > 0.0

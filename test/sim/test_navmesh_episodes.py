@@ -1,0 +1,80 @@
+import json
+import math
+
+import numpy as np
+import pytest
+
+from dgn_ros.paths import data_dir
+from dgn_ros.sim.config import EpisodeConfig, SimulatorConfig
+from dgn_ros.sim.episodes import (EpisodeError, generate_house_episodes, load_episodes,
+                                  save_episodes)
+from dgn_ros.sim.house import AssetIndex, load_houses, parse_house
+from dgn_ros.sim.navmesh import ReachableGrid
+from dgn_ros.sim.simulator import HouseSimulator
+from helpers import TEST_ASSETS, box_object, rect_house
+
+SMALL = SimulatorConfig(width=64, height=48)
+
+
+def test_geodesic_in_empty_room_is_manhattan():
+    with HouseSimulator(parse_house(rect_house(3.0, 2.0), 0, TEST_ASSETS), SMALL) as sim:
+        grid = ReachableGrid(sim)
+        # free x, y ∈ [0.25, 2.75] × [0.25, 1.75]: 11 × 7 nodes
+        assert grid.graph.number_of_nodes() == 77
+        assert grid.geodesic_distance((1, 1), (11, 7)) == pytest.approx(10 * 0.25 + 6 * 0.25)
+
+
+def test_geodesic_detours_around_a_bar():
+    # a 0.5 × 2.5 m bar at x = 2 spanning y ∈ [0, 2.5] in a 4 × 4 room: from (1, 1) to (3, 1)
+    # the robot must pass above y = 2.5 + 0.2 → first free row y = 2.75
+    bar = box_object("Test_Bar", 2.0, 1.25, 0.4)
+    with HouseSimulator(parse_house(rect_house(4.0, 4.0, objects=[bar]), 0, TEST_ASSETS),
+                        SMALL) as sim:
+        grid = ReachableGrid(sim)
+        d = grid.geodesic_distance((4, 4), (12, 4))
+        # up 1.0 → 2.75 (7 cells), across 1.0 → 3.0 (8 cells), down 2.75 → 1.0 (7 cells)
+        assert d == pytest.approx((7 + 8 + 7) * 0.25)
+        path = grid.shortest_path((4, 4), [(12, 4)])
+        assert grid.path_length(path) == pytest.approx(d)
+        assert all(sim.is_free(*grid.position(n)) for n in path)
+
+
+@pytest.fixture(scope="module")
+def dev_house():
+    (_, house), = list(load_houses(data_dir() / "houses" / "dev.jsonl.gz", AssetIndex.load(),
+                                   indices={1}))
+    sim = HouseSimulator(house, SMALL)
+    yield sim, ReachableGrid(sim)
+    sim.close()
+
+
+def test_episodes_are_deterministic_and_round_trip(dev_house, tmp_path):
+    sim, grid = dev_house
+    cfg = EpisodeConfig(seed=3, episodes_per_house=2, min_goal_pixels=10)
+    a = generate_house_episodes(sim, grid, cfg, "dev.jsonl.gz")
+    b = generate_house_episodes(sim, grid, cfg, "dev.jsonl.gz")
+    assert a and [e.to_dict() for e in a] == [e.to_dict() for e in b]
+    c = generate_house_episodes(sim, grid, EpisodeConfig(seed=4, episodes_per_house=2,
+                                                         min_goal_pixels=10), "dev.jsonl.gz")
+    assert [e.start for e in c] != [e.start for e in a]
+    for ep in a:
+        assert ep.shortest_path_length >= cfg.min_path_m
+        assert grid.node_at(*ep.start[:2]) is not None
+        assert ep.distance_to_target(*ep.goal_pose[:2]) <= cfg.goal_distance_m + 1e-9
+        ids = sim.render_instance_ids_at(tuple(ep.goal_pose))
+        assert np.count_nonzero(ids == ep.target_instance) >= cfg.min_goal_pixels
+    path = tmp_path / "eps.json"
+    save_episodes(path, a, {"seed": 3})
+    header, loaded = load_episodes(path)
+    assert header["seed"] == 3 and [e.to_dict() for e in loaded] == [e.to_dict() for e in a]
+
+
+def test_bad_episodes_file(tmp_path):
+    p = tmp_path / "e.json"
+    p.write_text(json.dumps({"format": "dgn_ros.sim.episodes/1",
+                             "episodes": [{"episode_id": "x"}]}))
+    with pytest.raises(EpisodeError, match=r"episodes\[0\]: missing field"):
+        load_episodes(p)
+    p.write_text("{")
+    with pytest.raises(EpisodeError, match="not valid JSON"):
+        load_episodes(p)
