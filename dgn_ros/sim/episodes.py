@@ -13,13 +13,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dgn_ros.core.atomic_io import write_bytes_atomic
 from dgn_ros.sim.config import EpisodeConfig
 from dgn_ros.sim.geometry import distance_to_polygon, distances_to_polygon
 from dgn_ros.sim.navmesh import Node, ReachableGrid
@@ -188,16 +188,6 @@ def load_episodes(path: str | os.PathLike) -> tuple[dict[str, Any], list[Episode
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(obj, f, indent=1)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Indented JSON, written atomically (temp file + fsync + rename)."""
+    write_bytes_atomic(path, (json.dumps(obj, indent=1) + "\n").encode("utf-8"))
+

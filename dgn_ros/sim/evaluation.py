@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import time
 import traceback
 from dataclasses import asdict, dataclass, field
@@ -22,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from dgn_ros.core.atomic_io import write_bytes_atomic
 from dgn_ros.sim.agents import AgentContext, make_agent
 from dgn_ros.sim.config import SimSuiteConfig
 from dgn_ros.sim.episodes import Episode, generate_house_episodes, success_region
@@ -274,18 +274,8 @@ def markdown_table(summaries: list[AgentSummary], skipped: list[str], header: di
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """UTF-8 text, written atomically (temp file + fsync + rename)."""
+    write_bytes_atomic(path, text.encode("utf-8"))
 
 
 def houses_in_file(path: str) -> int:

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+from dgn_ros.core.atomic_io import write_bytes_atomic
 
 BGR = {"floor": (235, 235, 235), "wall": (40, 40, 40), "object": (170, 170, 170),
        "target": (40, 40, 220), "shortest": (60, 170, 60), "actual": (200, 90, 30),
@@ -69,19 +70,9 @@ def draw_trajectory(rooms: list, walls: list, footprints: list, target_footprint
 
 
 def write_png_atomic(path: str | os.PathLike, image: np.ndarray) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """PNG-encode ``image`` and write it atomically."""
     ok, buf = cv2.imencode(".png", image)
     if not ok:  # pragma: no cover - opencv failure
         raise OSError(f"could not encode {path}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.tobytes())
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_bytes_atomic(path, buf.tobytes())
+

@@ -9,9 +9,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
+
+from dgn_ros.core.atomic_io import write_bytes_atomic
 
 
 class ModelFileError(ValueError):
@@ -44,20 +45,8 @@ def verify_sha256(path: str | os.PathLike, expected: str) -> None:
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temp file in the same folder, fsync, then os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``data`` atomically (the project's one implementation, dgn_ros.core.atomic_io)."""
+    write_bytes_atomic(path, data)
 
 
 def atomic_move(src: str | os.PathLike, dst: str | os.PathLike) -> None:
