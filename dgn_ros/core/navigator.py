@@ -267,7 +267,7 @@ class Navigator:
                     continue
                 break
             if not plan.actions:
-                self._reached(plan)
+                self._reached(plan, closest=True)
                 continue
             st.plan, st.queue, st.idle_turns = plan, list(plan.actions), 0
             return self._emit(pose)
@@ -284,13 +284,26 @@ class Navigator:
         d = self.decide(pose)
         return d.is_goal
 
-    def _reached(self, plan: PlannedPath) -> None:
+    def _reached(self, plan: PlannedPath, closest: bool = False) -> None:
+        """Bookkeeping when a plan's last action was issued (or it needed none).
+
+        Reaching the goal's approach point allows Done (``at_goal_approach``) only when that
+        point is within ``success_radius_m`` of the goal or ``closest`` is set (a fresh plan
+        from here needed no action: no nearer free cell is reachable). An approach point taken
+        on a wider ring (``max_approach_radius_m``) because the nearer rings were blocked in the
+        map *at planning time* is not enough: the map has grown on the way, so the navigator
+        re-plans once before saying Done (it used to say Done up to 2 m from small goals).
+        """
         dec = plan.decision
         if dec.kind == "explore":
             self.explored_xy.append(plan.goal_xy)
         if dec.kind == "instance" and dec.node_id is not None and dec.node_id in self.ikg.graph:
             if dec.is_goal:
-                self._at_goal_approach = True
+                pos = self.ikg.node(dec.node_id)["position"]
+                near = math.hypot(plan.goal_xy[0] - float(pos[0]), plan.goal_xy[1] - float(pos[1])
+                                  ) <= self.cfg.decision.success_radius_m
+                if near or closest:
+                    self._at_goal_approach = True
             else:
                 self.ikg.mark_visited(dec.node_id)
 
