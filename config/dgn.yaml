@@ -15,6 +15,7 @@ ekg:                              # External Knowledge Graph (Sec. III-A.3, III-
 ikg:                              # Internal Knowledge Graph (Sec. III-A.1, III-A.2)
   robot_size_m: 0.4               # S of Eq. 2 (F_ext counts neighbours within 2 S)
   position_gate_m: 1.0
+  merge_radius_m: 0.35            # same category this close: same instance, keypoints aside
   fext_max_distance: 1.5          # metres, L2 of F_ext
   min_keypoint_matches: 8
   min_match_degree: 0.1

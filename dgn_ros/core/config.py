@@ -66,6 +66,10 @@ class IKGConfig:
     position_gate_m: float = field(default=1.0, metadata=_range(0.0, lo_open=True))
     #: Largest L2 distance of F_ext (metres, Eq. 1-2) for two observations of one instance.
     fext_max_distance: float = field(default=1.5, metadata=_range(0.0))
+    #: Same-category observations this close to a node are that node whatever their keypoints
+    #: say: keypoints change with the viewpoint (a chair seen from the side shares few with
+    #: its front view), metric position does not. Keypoints decide beyond this radius.
+    merge_radius_m: float = field(default=0.35, metadata=_range(0.0))
     #: Keypoint test (only when both sides carry keypoints): at least this many matches ...
     min_keypoint_matches: int = field(default=8, metadata=_range(0))
     #: ... and a match degree (matches / min(K_a, K_b)) of at least this.

@@ -8,8 +8,10 @@ Association of a new observation with an existing node (the paper: "first classi
 and the Euclidean distance of F_ext is measured. Then, the matching degree of F_int is
 assessed"): same category; position within ``ikg.position_gate_m`` (we have metric positions,
 so this cheap gate keeps the cost flat in the graph size); F_ext distance at most
-``ikg.fext_max_distance``; and, when both carry keypoints, at least ``min_keypoint_matches``
-matches with a match degree of at least ``min_match_degree``. Among the passing nodes the one
+``ikg.fext_max_distance``; and, when both carry keypoints and the node is farther than
+``ikg.merge_radius_m``, at least ``min_keypoint_matches`` matches with a match degree of at
+least ``min_match_degree`` (keypoints depend on the viewpoint, so within the merge radius the
+metric position decides; beyond it they tell two nearby instances of one category apart). Among the passing nodes the one
 with the smallest position + F_ext distance wins; within one frame the assignment is one-to-one.
 A matched node is updated (sigma + 1, sigma-weighted running means of position and F_ext, the
 larger keypoint set kept); otherwise a new node joins the graph, connected to every reachable
@@ -170,7 +172,7 @@ class InternalKnowledgeGraph:
             fd = float(np.linalg.norm(data["f_ext"].astype(np.float64) - f_ext))
             if fd > self.cfg.fext_max_distance:
                 continue
-            ok, _ = self._keypoint_ok(ob, data)
+            ok = d[j] <= self.cfg.merge_radius_m or self._keypoint_ok(ob, data)[0]
             if ok:
                 out.append((float(d[j]) + fd, nid))
         out.sort()

@@ -72,6 +72,18 @@ def test_association_and_new_nodes():
         ikg.add_observations([ob("Chair", (np.nan, 0, 0))])
 
 
+def test_viewpoint_change_within_merge_radius_keeps_one_node():
+    """Keypoints of one chair seen from another side share nothing; its position does."""
+    rng = np.random.default_rng(2)
+    front, side, other = (rng.normal(size=(40, 16)).astype(np.float32) for _ in range(3))
+    ikg = InternalKnowledgeGraph(CATS)
+    assert ikg.add_observations([ob("Chair", (1.0, 0, 0.4), front)]) == [0]
+    assert ikg.add_observations([ob("Chair", (1.25, 0.1, 0.4), side)]) == [0]
+    assert ikg.node(0)["sigma"] == 2
+    # Beyond the merge radius, unrelated keypoints mean another chair.
+    assert ikg.add_observations([ob("Chair", (1.8, 0, 0.4), other)]) == [1]
+
+
 @settings(max_examples=25, deadline=None)
 @given(st.lists(st.tuples(st.sampled_from(CATS), st.floats(-20, 20), st.floats(-20, 20)),
                 min_size=1, max_size=8), st.integers(0, 1000))
