@@ -270,7 +270,7 @@ def _node(index: int, data: Any, ctx: _Context) -> NodeSpec:
     overrides = data.get("parameter_overrides") or {}
     if not isinstance(overrides, dict):
         raise GraphError(f"{label}: 'parameter_overrides' must be a mapping")
-    overrides = {str(k): (ctx.sub(v) if isinstance(v, str) else v) for k, v in overrides.items()}
+    overrides = {str(k): _substituted_value(v, ctx) for k, v in overrides.items()}
     remap_data = data.get("remappings") or {}
     if isinstance(remap_data, dict):
         remaps = [(ctx.sub(str(k)), ctx.sub(str(v))) for k, v in remap_data.items()]
@@ -315,6 +315,22 @@ def _check_parameters(spec: NodeSpec, label: str) -> None:
         raise GraphError(str(exc)) from None
 
 
+def _substituted_value(value: Any, ctx: "_Context") -> Any:
+    """A parameter value after substitution; a string that contained a substitution is read
+    as YAML afterwards (as launch_ros does), so ``$(arg steps)`` with ``steps:=5`` is the
+    integer 5 and ``$(arg flag)`` with ``flag:=true`` the bool True."""
+    if not isinstance(value, str):
+        return value
+    text = ctx.sub(value)
+    if text == value or not _SUBST.search(value):
+        return text
+    try:
+        parsed = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    return parsed if isinstance(parsed, (bool, int, float, str)) else text
+
+
 def _as_list(value: Any, label: str, key: str) -> list:
     if value is None:
         return []
@@ -342,8 +358,14 @@ def _unknown(data: dict, allowed: set[str], label: str) -> None:
 
 
 def _ros_value(value: Any) -> str:
+    """The text of a ``-p name:=value`` override; rcl reads it as YAML."""
     if isinstance(value, bool):
         return "true" if value else "false"
+    if isinstance(value, str):
+        # Quote what YAML would read as another type (or as nothing): '', 'true', '5', ...
+        parsed = yaml.safe_load(value) if value.strip() else None
+        if value == "" or not isinstance(parsed, str) or parsed != value:
+            return yaml.safe_dump(value, default_style="'").strip().removesuffix("\n...")
     if isinstance(value, (list, dict)):
         return yaml.safe_dump(value, default_flow_style=True).strip()
     return str(value)

@@ -6,12 +6,14 @@ never leaves this machine and concurrent graphs never see each other.
 
 from __future__ import annotations
 
-import itertools
+import fcntl
 import os
+import random
 import queue
 import re
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -22,18 +24,34 @@ from dgn_ros.tools.ros_env import ros_environment
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.prefix) / "lib" / "dgn_ros"
-_domains = itertools.count()
-
-
-def next_domain_id() -> int:
-    """A domain id in 1..100 distinct for each test graph in this session."""
-    return 1 + (os.getpid() * 7 + next(_domains)) % 100
+DOMAINS = range(1, 102)  # ROS_DOMAIN_IDs safe on every platform
 
 
 @pytest.fixture
 def ros_env():
-    """Environment for child processes: unique domain, loopback discovery, shipped DDS profile."""
-    return ros_environment(domain_id=next_domain_id(), localhost_only=True)
+    """Environment for child processes: a private domain, loopback discovery, shipped profile.
+
+    The domain is held with an exclusive lock file for the test's duration, so that concurrent
+    pytest sessions on one machine (or concurrent graphs in one) never share a domain.
+    """
+    candidates = list(DOMAINS)
+    random.Random(os.getpid()).shuffle(candidates)
+    for domain in candidates:
+        path = Path(tempfile.gettempdir()) / f"dgn_ros_domain_{domain}.lock"
+        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        try:
+            yield ros_environment(domain_id=domain, localhost_only=True)
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
+        return
+    pytest.fail(f"every ROS domain in {DOMAINS.start}..{DOMAINS.stop - 1} is held by another "
+                "test graph")
 
 
 class Proc:

@@ -33,6 +33,7 @@ def test_start_respawn_and_stop(tmp_path, small_bag, ros_env, procs):
         name: t
         arguments:
           bag: {{default: {small_bag}}}
+          minp: {{default: "0.01"}}
         nodes:
           - name: player
             executable: dgn-bag-play
@@ -46,7 +47,7 @@ def test_start_respawn_and_stop(tmp_path, small_bag, ros_env, procs):
             executable: ekg_node
             namespace: robot1
             parameters: ["$(find-pkg-share dgn_ros)/config/ekg_node.yaml"]
-            parameter_overrides: {{default_min_probability: 0.01}}
+            parameter_overrides: {{default_min_probability: "$(arg minp)", ekg_file: ""}}
             respawn: true
             respawn_delay: 0.5
         """)
@@ -173,6 +174,23 @@ def test_bad_graph_is_one_error_line(case, tmp_path, ros_env):
 def test_missing_graph_file(tmp_path):
     with pytest.raises(GraphError, match="graph file does not exist"):
         load_graph(tmp_path / "nope.yaml")
+
+
+def test_substituted_parameters_are_typed(tmp_path):
+    """$(arg) results are read as YAML (a number stays a number); '' stays a string."""
+    graph = _graph(tmp_path, """
+        dgn_graph: 1
+        arguments: {minp: {default: "0.25"}}
+        nodes:
+          - executable: ekg_node
+            parameter_overrides: {default_min_probability: "$(arg minp)", ekg_file: ""}
+        """)
+    node = load_graph(graph).nodes[0]
+    assert node.parameter_overrides == {"default_min_probability": 0.25, "ekg_file": ""}
+    cmd = node.command()
+    assert "default_min_probability:=0.25" in cmd and "ekg_file:=''" in cmd
+    with pytest.raises(GraphError, match="expected double"):
+        load_graph(graph, {"minp": "lots"})
 
 
 def test_launch_ros_translation_matches_command():
