@@ -21,7 +21,14 @@ CONSOLE_SCRIPTS = [
     "dgn-fetch-models = dgn_ros.perception.models.fetch:main",
     "dgn-frames-to-bag = dgn_ros.tools.frames_to_bag:main",
     "dgn-eval = dgn_ros.sim.eval_cli:main",
+    "dgn-navigate = dgn_ros.tools.navigate:main",
+    "dgn-replay-eval = dgn_ros.tools.replay_eval:main",
     "ekg_node = dgn_ros.nodes.ekg_node:main",
+    "ikg_node = dgn_ros.nodes.ikg_node:main",
+    "perception_node = dgn_ros.nodes.perception_node:main",
+    "decision_node = dgn_ros.nodes.decision_node:main",
+    "planner_node = dgn_ros.nodes.planner_node:main",
+    "sim_node = dgn_ros.nodes.sim_node:main",
 ]
 
 

@@ -1,0 +1,23 @@
+# decision_node parameters (dgn_ros/nodes/decision_node.py declares each with its range).
+/**/decision_node:
+  ros__parameters:
+    dgn_config: ""              # empty: config/dgn.yaml
+    ekg_file: ""                # empty: config/ekg.json (same as dgn-eval's DGN agent)
+    move_step_m: 0.25           # the simulator's step (config/sim.yaml simulator.step_m)
+    rotate_step_deg: 90.0       # the simulator's turn (simulator.rotate_deg)
+    use_ekg: true
+    use_ikg: true
+    goal_category: ""           # fallback when describe_goal_image is absent; empty: abort
+    use_goal_keypoints: false   # the in-process harness gives the category only
+    describe_timeout_s: 10.0
+    max_steps: 500
+    wait_for_step_done: true    # simulator; false on a robot
+    step_timeout_s: 30.0
+    observation_wait_s: 2.0     # a frame perception skipped is decided on without detections
+    camera_height_m: 0.9        # extrinsics (for those frames): config/sim.yaml's camera
+    camera_pitch_deg: 0.0
+    camera_forward_m: 0.0
+    reliability: reliable
+    depth_max_m: 20.0
+    log_priors: true
+    update_ekg_at_end: true

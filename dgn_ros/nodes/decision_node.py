@@ -1,0 +1,571 @@
+"""decision_node: the ``navigate_to_image`` action server (paper Sec. III-B, III-C).
+
+Design (decided for issue 6):
+
+- The node runs the core's :class:`dgn_ros.core.navigator.Navigator` - the very object the
+  in-process ``dgn-eval`` DGN agent (``dgn_ros/sim/dgn_agent.py``) runs - so that a result
+  measured by the harness is the result of the graph. It mirrors that agent exactly: a fresh
+  Navigator with a private copy of the EKG per goal (the harness builds one agent per
+  episode), the planning step sizes overridden by the parameters ``move_step_m`` /
+  ``rotate_step_deg`` (the simulator's), ``navigator.step(observations, depth, K,
+  T_map_camera, robot_pose, stamp)`` once per frame, and a goal made of the category only
+  (``use_goal_keypoints: false``, as the harness does).
+- Inputs: ``dgn/observations`` (InstanceObservationArray -> core InstanceObservation:
+  positions in ``map``, keypoints/descriptors unflattened; robot_pose -> (x, y, yaw);
+  camera_pose -> T_map_camera) and the aligned depth + camera_info with the same stamp (for
+  the Navigator's occupancy grid).
+- Known design compromise: the ikg_node keeps the persistent IKG (mapping, RViz, restarts);
+  this node keeps its own working IKG inside the Navigator, so that graph results equal the
+  in-process harness. The two IKGs are built from the same observations but are not shared.
+- Its EKG comes from the EKG file (``ekg_file``, same default as dgn_agent); ekg_node's
+  ``query_priors`` is only asked for logging (``log_priors``), and ``ekg/update_from_ikg``
+  (std_srvs/Trigger) is called after each goal when that service exists (never fails a goal).
+
+Goal: the goal image is described by perception_node's ``describe_goal_image`` service; when
+that service is absent (or fails) the parameter ``goal_category`` is used instead, and without
+it the goal is aborted. Then the lock-step loop: wait for the observation array of the current
+frame (stamp newer than the frame used for the previous action, with a depth image of the
+same stamp; the first frame of a goal is the newest depth frame received), ``navigator.step``
+-> action, publish ``dgn/action`` (DiscreteAction, increasing
+``sequence``), and - with ``wait_for_step_done`` (the simulator) - wait for ``sim/step_done``
+to report that sequence. On a real robot (``wait_for_step_done: false``) the base/planner
+executes the action and the next newer frame is used. A frame that perception_node skipped
+(it publishes no array for, e.g., a depth image without valid pixels - the simulator's first
+frame after a reset is one) is decided on after ``observation_wait_s`` with no detections and
+the camera pose from odometry + the extrinsics parameters, so the lock-step loop never stalls
+(the harness decides on such a frame with no detections too). Feedback once per step; cancel gives
+success=false, message "canceled"; the loop stops at "Done" or the step budget (goal.max_steps,
+else parameter ``max_steps``).
+
+Result: ``success`` = the navigator said Done (the node cannot know the ground truth: the
+evaluation compares the final pose with the target), ``steps``, ``path_length`` = sum of the
+odometry displacements during the goal. /diagnostics: ``decision`` latency (navigator.step
+wall time) and ``frame_to_action`` (observation-array arrival to action published).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from dgn_ros.core.config import load_config as load_dgn_config
+from dgn_ros.core.decision import GoalDescription
+from dgn_ros.core.ekg import ExternalKnowledgeGraph
+from dgn_ros.core.navigator import Navigator
+from dgn_ros.core.observation import InstanceObservation
+from dgn_ros.nodes.diagnostics import NodeDiagnostics
+from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
+from dgn_ros.nodes.ros_conversions import (FrameError, base_to_optical, depth_to_metres,
+                                          intrinsics_matrix,
+                                          pose_matrix, sensor_qos, stamp_to_ns,
+                                          yaw_from_quaternion)
+from dgn_ros.nodes.runner import run_node
+
+PARAMETERS = [
+    ParameterSpec("dgn_config", "", "DGN core config YAML; empty uses config/dgn.yaml"),
+    ParameterSpec("ekg_file", "", "EKG JSON for the navigator; empty uses config/ekg.json"),
+    ParameterSpec("move_step_m", 0.25, "translation of one discrete move (the simulator's)",
+                  minimum=0.01, maximum=5.0),
+    ParameterSpec("rotate_step_deg", 90.0, "rotation of one discrete turn (the simulator's)",
+                  minimum=1.0, maximum=180.0),
+    ParameterSpec("use_ekg", True, "false: random prompts (Table III ablation)"),
+    ParameterSpec("use_ikg", True, "false: no memory (Table III ablation)"),
+    ParameterSpec("goal_category", "",
+                  "category used when describe_goal_image is absent or fails; empty: abort "
+                  "(read at each goal, so it may be set between goals)"),
+    ParameterSpec("use_goal_keypoints", False,
+                  "pass the goal image's keypoints to the navigator (the harness does not)"),
+    ParameterSpec("describe_timeout_s", 10.0, "wait for describe_goal_image",
+                  minimum=0.0, maximum=120.0),
+    ParameterSpec("max_steps", 500, "step budget when the goal gives 0 (paper: 500)",
+                  minimum=1, maximum=100000),
+    ParameterSpec("wait_for_step_done", True,
+                  "wait for sim/step_done after each action (simulator); false on a robot"),
+    ParameterSpec("step_timeout_s", 30.0, "wait for step_done / the next frame before aborting",
+                  minimum=0.1, maximum=600.0),
+    ParameterSpec("observation_wait_s", 2.0, "a frame perception skipped (no observation "
+                  "array this long after its depth) is decided on with no detections",
+                  minimum=0.0, maximum=60.0),
+    ParameterSpec("camera_height_m", 0.9, "camera above base_link (for frames perception "
+                  "skipped)", minimum=0.0, maximum=5.0),
+    ParameterSpec("camera_pitch_deg", 0.0, "camera tilt, > 0 down", minimum=-90.0,
+                  maximum=90.0),
+    ParameterSpec("camera_forward_m", 0.0, "camera ahead of base_link", minimum=-2.0,
+                  maximum=2.0),
+    ParameterSpec("reliability", "reliable", "QoS reliability of depth/camera_info",
+                  choices=("reliable", "best_effort")),
+    ParameterSpec("depth_max_m", 20.0, "depth beyond this is invalid", minimum=0.1,
+                  maximum=100.0),
+    ParameterSpec("log_priors", True, "ask ekg_node's query_priors for the goal (logging only)"),
+    ParameterSpec("update_ekg_at_end", True, "call ekg/update_from_ikg after each goal"),
+]
+
+
+class GoalAborted(RuntimeError):
+    """A goal that cannot go on (no goal category, no frames, no step_done)."""
+
+
+@dataclass
+class FrameInput:
+    """One frame for the navigator, converted from the messages."""
+
+    stamp_ns: int
+    observations: list[InstanceObservation]
+    depth_m: np.ndarray | None
+    K: np.ndarray | None
+    T_map_camera: np.ndarray
+    robot_pose: tuple[float, float, float]
+    received: float  # time.monotonic() of the observation array's arrival
+
+
+def observations_from_msg(msg) -> list[InstanceObservation]:
+    """InstanceObservationArray -> core InstanceObservations (keypoints/descriptors reshaped)."""
+    out = []
+    for i, o in enumerate(msg.observations):
+        kp = np.asarray(o.keypoints, dtype=np.float32)
+        if kp.size % 2:
+            raise FrameError(f"observations[{i}]: {kp.size} keypoint values, not pairs")
+        kp = kp.reshape(-1, 2)
+        desc = np.asarray(o.descriptors, dtype=np.float32)
+        d = int(o.descriptor_size)
+        if d > 0:
+            if desc.size != d * len(kp):
+                raise FrameError(f"observations[{i}]: {desc.size} descriptor values for "
+                                 f"{len(kp)} keypoints x {d}")
+            desc = desc.reshape(-1, d)
+        else:
+            desc = np.zeros((len(kp), 0), np.float32) if desc.size == 0 else desc.reshape(1, -1)
+        out.append(InstanceObservation(
+            category=o.category, score=float(o.score), bbox=tuple(float(v) for v in o.bbox),
+            position=np.array([o.position.x, o.position.y, o.position.z], dtype=np.float64),
+            keypoints=kp, descriptors=desc, stamp=stamp_to_ns(o.stamp) * 1e-9,
+            instance_hint=int(o.instance_hint)))
+    return out
+
+
+def robot_pose_from_msg(pose) -> tuple[float, float, float]:
+    return (float(pose.position.x), float(pose.position.y),
+            yaw_from_quaternion(pose.orientation))
+
+
+def feedback_fields(navigator: Navigator) -> tuple[str, int, str, tuple[float, float, float]]:
+    """(state, sub-target id, category, position) from the navigator's current plan."""
+    plan = navigator._state.plan  # noqa: SLF001 - the facade exposes no public accessor
+    if plan is None:
+        return "exploring", 0, "", (0.0, 0.0, 0.0)
+    dec = plan.decision
+    if dec.kind != "instance" or dec.node_id is None:
+        xy = dec.target_xy or (0.0, 0.0)
+        return "exploring", 0, "", (float(xy[0]), float(xy[1]), 0.0)
+    state = "verifying" if navigator._at_goal_approach else (  # noqa: SLF001
+        "approaching" if dec.is_goal else "exploring")
+    category, pos = "", (0.0, 0.0, 0.0)
+    if dec.node_id in navigator.ikg.graph:
+        data = navigator.ikg.graph.nodes[dec.node_id]
+        category = str(data.get("category", ""))
+        p = data.get("position")
+        if p is not None:
+            p = np.asarray(p, dtype=float).reshape(-1)
+            pos = (float(p[0]), float(p[1]), float(p[2]) if p.size > 2 else 0.0)
+    if pos == (0.0, 0.0, 0.0) and dec.target_xy is not None:
+        pos = (float(dec.target_xy[0]), float(dec.target_xy[1]), 0.0)
+    return state, int(dec.node_id), category, pos
+
+
+class DecisionNode(Node):
+    def __init__(self):
+        super().__init__("decision_node")
+        from dgn_interfaces.action import NavigateToImage
+        from dgn_interfaces.msg import DiscreteAction, InstanceObservationArray
+        from dgn_interfaces.srv import DescribeGoalImage, QueryPriors
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import CameraInfo, Image
+        from std_msgs.msg import UInt64
+        from std_srvs.srv import Trigger
+
+        self.params = declare_parameters(self, PARAMETERS)
+        p = self.params
+        # validate the configuration now: a bad file is one error line at start-up
+        self.dgn_cfg = self._make_config()
+        self.ekg_dict = ExternalKnowledgeGraph.load(p["ekg_file"] or None).to_dict()
+        self.diag = NodeDiagnostics(self)
+        self._DiscreteAction = DiscreteAction
+        self._cond = threading.Condition()
+        self._arrays: OrderedDict[int, tuple[object, float]] = OrderedDict()
+        self._depths: OrderedDict[int, tuple[object, float]] = OrderedDict()
+        self._odom_at: OrderedDict[int, tuple[float, float, float]] = OrderedDict()
+        self.T_base_cam = base_to_optical(p["camera_height_m"], p["camera_pitch_deg"],
+                                          p["camera_forward_m"])
+        self._info = None
+        self._step_done = -1
+        self._odom_xy: tuple[float, float] | None = None
+        self._odom_path = 0.0
+        self._sequence = 0
+        self._busy = False
+        self.navigator: Navigator | None = None
+        # The action loop blocks while it waits for frames and step_done, so the topics,
+        # clients and the action server live on a companion node spun by this node's own
+        # multi-threaded executor (run_node spins the main node single-threaded).
+        # (its own __node remap wins over the launcher's global one, so names stay unique)
+        io = self.io = Node(f"{self.get_name()}_io", namespace=self.get_namespace(),
+                            context=self.context,
+                            cli_args=["--ros-args", "-r", f"__node:={self.get_name()}_io"])
+        cb = ReentrantCallbackGroup()
+        sq = sensor_qos(p["reliability"], depth=10)
+        io.create_subscription(InstanceObservationArray, "dgn/observations", self.on_array, 10,
+                               callback_group=cb)
+        io.create_subscription(Image, "camera/camera/aligned_depth_to_color/image_raw",
+                               self.on_depth, sq, callback_group=cb)
+        io.create_subscription(CameraInfo, "camera/camera/color/camera_info", self.on_info, sq,
+                               callback_group=cb)
+        io.create_subscription(UInt64, "sim/step_done", self.on_step_done, 10,
+                               callback_group=cb)
+        io.create_subscription(Odometry, "odom", self.on_odom, sensor_qos(p["reliability"]),
+                               callback_group=cb)
+        self.action_pub = io.create_publisher(
+            DiscreteAction, "dgn/action",
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE))
+        self.describe_client = io.create_client(DescribeGoalImage, "describe_goal_image",
+                                                callback_group=cb)
+        self.priors_client = io.create_client(QueryPriors, "query_priors", callback_group=cb)
+        self.update_client = io.create_client(Trigger, "ekg/update_from_ikg", callback_group=cb)
+        self.server = ActionServer(io, NavigateToImage, "navigate_to_image",
+                                   execute_callback=self.execute,
+                                   goal_callback=self.on_goal, cancel_callback=self.on_cancel,
+                                   callback_group=cb)
+        self._executor = MultiThreadedExecutor(num_threads=4, context=self.context)
+        self._executor.add_node(io)
+        self._spin_thread = threading.Thread(target=self._spin_io, daemon=True)
+        self._spin_thread.start()
+        self.get_logger().info(f"decision node ready: action "
+                               f"{io.resolve_topic_name('navigate_to_image')}")
+
+    def _spin_io(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+
+        try:
+            self._executor.spin()
+        except (ExternalShutdownException, KeyboardInterrupt):
+            pass
+
+    def close(self) -> None:
+        """Stop the companion node's executor (called by run_node on shutdown)."""
+        self._executor.shutdown(timeout_sec=2.0)
+        self.server.destroy()
+        self.io.destroy_node()
+
+    def _make_config(self):
+        p = self.params
+        overrides = {"navigator": {"use_ekg": p["use_ekg"], "use_ikg": p["use_ikg"]},
+                     "planning": {"move_step_m": p["move_step_m"],
+                                  "rotate_step_deg": p["rotate_step_deg"]}}
+        return load_dgn_config(p["dgn_config"] or None, overrides=overrides)
+
+    # ---- inputs ---------------------------------------------------------------------------
+
+    def on_array(self, msg) -> None:
+        with self._cond:
+            self._arrays[stamp_to_ns(msg.header.stamp)] = (msg, time.monotonic())
+            while len(self._arrays) > 20:
+                self._arrays.popitem(last=False)
+            self._cond.notify_all()
+
+    def on_depth(self, msg) -> None:
+        with self._cond:
+            self._depths[stamp_to_ns(msg.header.stamp)] = (msg, time.monotonic())
+            while len(self._depths) > 20:
+                self._depths.popitem(last=False)
+            self._cond.notify_all()
+
+    def on_info(self, msg) -> None:
+        with self._cond:
+            self._info = msg
+
+    def on_step_done(self, msg) -> None:
+        with self._cond:
+            self._step_done = max(self._step_done, int(msg.data))
+            self._cond.notify_all()
+
+    def on_odom(self, msg) -> None:
+        x, y = msg.pose.pose.position.x, msg.pose.pose.position.y
+        with self._cond:
+            if self._odom_xy is not None:
+                self._odom_path += math.hypot(x - self._odom_xy[0], y - self._odom_xy[1])
+            self._odom_xy = (x, y)
+            self._odom_at[stamp_to_ns(msg.header.stamp)] = (
+                float(x), float(y), yaw_from_quaternion(msg.pose.pose.orientation))
+            while len(self._odom_at) > 50:
+                self._odom_at.popitem(last=False)
+
+    # ---- action ---------------------------------------------------------------------------
+
+    def on_goal(self, goal_request):
+        if self._busy:
+            self.get_logger().warning("rejecting a goal: one is already running")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def on_cancel(self, goal_handle):
+        return CancelResponse.ACCEPT
+
+    def execute(self, goal_handle):
+        """Run one goal. This blocks one thread of the node's own multi-threaded executor
+        while the others keep serving the topics, service responses and cancel requests the
+        loop waits for (an async callback would make rclpy's executor spin busily)."""
+        from dgn_interfaces.action import NavigateToImage
+
+        self._busy = True
+        try:
+            result = self.run_goal(goal_handle)
+        except Exception as exc:  # noqa: BLE001 - a goal failure must not kill the node
+            text = str(exc) if isinstance(exc, GoalAborted) else f"{type(exc).__name__}: {exc}"
+            self.get_logger().error(f"goal aborted: {text}")
+            self.diag.problem(f"goal aborted: {text}")
+            goal_handle.abort()
+            return NavigateToImage.Result(success=False, message=text)
+        finally:
+            self._busy = False
+        if result.message == "canceled":
+            goal_handle.canceled()
+        else:
+            goal_handle.succeed()
+        return result
+
+    def run_goal(self, goal_handle):
+        from dgn_interfaces.action import NavigateToImage
+
+        p = self.params
+        goal = goal_handle.request
+        feedback = NavigateToImage.Feedback(step=0, state="describing_goal")
+        goal_handle.publish_feedback(feedback)
+        category, keypoints, descriptors = self.describe_goal(goal)
+        self.log_priors(category)
+        nav = Navigator(self.dgn_cfg, ExternalKnowledgeGraph.from_dict(self.ekg_dict))
+        self.navigator = nav
+        nav.reset()
+        if p["use_goal_keypoints"] and len(keypoints):
+            nav.set_goal(GoalDescription(category, keypoints, descriptors))
+        else:
+            nav.set_goal(GoalDescription(category))
+        self.get_logger().info(f"goal: {nav.goal.category}")
+        max_steps = int(goal.max_steps) or p["max_steps"]
+        with self._cond:
+            self._odom_path = 0.0
+            # The first frame is the newest one the camera sent (in the simulator the frame
+            # published by sim/load_episode; nothing newer comes before the first action).
+            # Its observation array may still be on the way; older ones may be stale.
+            if self._depths:
+                last_stamp = max(self._depths) - 1
+            else:
+                last_stamp = max(self._arrays, default=0) - 1
+        steps, said_done, message = 0, False, ""
+        result = NavigateToImage.Result()
+        for _ in range(max_steps):  # as the harness: at most max_steps decisions, Done included
+            if goal_handle.is_cancel_requested:
+                message = "canceled"
+                break
+            frame = self.wait_frame(last_stamp, goal_handle)
+            if frame is None:
+                message = "canceled"
+                break
+            last_stamp = frame.stamp_ns
+            t0 = time.perf_counter()
+            action = nav.step(frame.observations, frame.depth_m, frame.K, frame.T_map_camera,
+                              frame.robot_pose, frame.stamp_ns * 1e-9)
+            self.diag.latency("decision", time.perf_counter() - t0)
+            if action == "Done":
+                said_done = True
+                self.publish_action(action, frame.stamp_ns)
+                self.diag.latency("frame_to_action", time.monotonic() - frame.received)
+                message = "navigator said Done"
+                break
+            seq = self.publish_action(action, frame.stamp_ns)
+            self.diag.latency("frame_to_action", time.monotonic() - frame.received)
+            self.diag.count("actions")
+            steps += 1
+            state, node_id, cat, pos = feedback_fields(nav)
+            feedback = NavigateToImage.Feedback(step=steps, state=state,
+                                                current_subtarget_id=node_id,
+                                                current_subtarget_category=cat)
+            feedback.current_subtarget_position.x = pos[0]
+            feedback.current_subtarget_position.y = pos[1]
+            feedback.current_subtarget_position.z = pos[2]
+            goal_handle.publish_feedback(feedback)
+            if p["wait_for_step_done"] and not self.wait_step_done(seq, goal_handle):
+                message = "canceled"
+                break
+        else:
+            message = f"step budget of {max_steps} used up"
+        goal_handle.publish_feedback(NavigateToImage.Feedback(step=steps, state="done"))
+        with self._cond:
+            path = self._odom_path
+        result.success = said_done and message != "canceled"
+        result.steps = steps
+        result.path_length = float(path)
+        result.message = message
+        self.diag.set("last_result", f"success={result.success} steps={steps} "
+                                     f"path={path:.2f} ({message})")
+        self.get_logger().info(f"goal finished: success={result.success} steps={steps} "
+                               f"path_length={path:.2f} m ({message})")
+        self.update_ekg()
+        return result
+
+    # ---- pieces of the loop ---------------------------------------------------------------
+
+    def describe_goal(self, goal) -> tuple[str, np.ndarray, np.ndarray]:
+        from dgn_interfaces.srv import DescribeGoalImage
+
+        p = self.params
+        fallback = self.get_parameter("goal_category").value  # may be changed per goal
+        reason = "describe_goal_image is not available"
+        if self.describe_client.wait_for_service(timeout_sec=min(2.0, p["describe_timeout_s"])):
+            req = DescribeGoalImage.Request(image=goal.goal_image)
+            if goal.has_camera_info:
+                req.camera_info = goal.camera_info
+            resp = self._call(self.describe_client, req, p["describe_timeout_s"])
+            if resp is not None and resp.success and resp.category:
+                kp = np.asarray(resp.keypoints, np.float32).reshape(-1, 2)
+                d = int(resp.descriptor_size)
+                desc = (np.asarray(resp.descriptors, np.float32).reshape(-1, d) if d
+                        else np.zeros((len(kp), 0), np.float32))
+                self.get_logger().info(f"goal image described: {resp.category} "
+                                       f"(score {resp.score:.2f}, {len(kp)} keypoints)")
+                return resp.category, kp, desc
+            reason = ("describe_goal_image timed out" if resp is None
+                      else f"describe_goal_image failed: {resp.message or 'no category'}")
+        if not fallback:
+            raise GoalAborted(f"{reason} and the parameter goal_category is empty")
+        self.get_logger().warning(f"{reason}; using goal_category '{fallback}'")
+        return fallback, np.zeros((0, 2), np.float32), np.zeros((0, 0), np.float32)
+
+    def log_priors(self, category: str) -> None:
+        from dgn_interfaces.srv import QueryPriors
+
+        if not self.params["log_priors"] or not self.priors_client.service_is_ready():
+            return
+        resp = self._call(self.priors_client, QueryPriors.Request(target_category=category), 2.0)
+        if resp is not None and resp.success:
+            top = sorted(resp.priors.priors, key=lambda e: -e.probability)[:5]
+            self.get_logger().info("priors: " + ", ".join(
+                f"{e.category} {e.probability:.3f}" for e in top))
+
+    def update_ekg(self) -> None:
+        from std_srvs.srv import Trigger
+
+        if not self.params["update_ekg_at_end"] or not self.update_client.service_is_ready():
+            return
+        resp = self._call(self.update_client, Trigger.Request(), 5.0)
+        if resp is not None:
+            self.get_logger().info(f"ekg/update_from_ikg: {resp.success} {resp.message}")
+
+    def _call(self, client, request, timeout: float):
+        done = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout):
+            client.remove_pending_request(future)
+            return None
+        return future.result()
+
+    def wait_frame(self, after_ns: int, goal_handle) -> FrameInput | None:
+        """The oldest observation array newer than ``after_ns`` with its depth (None: cancel)."""
+        deadline = time.monotonic() + self.params["step_timeout_s"]
+        with self._cond:
+            while True:
+                if goal_handle.is_cancel_requested:
+                    return None
+                newer = [s for s in self._arrays if s > after_ns]
+                # a newer depth frame means the array of this stamp will not get its depth
+                for s in sorted(newer):
+                    if s in self._depths and self._info is not None:
+                        msg, received = self._arrays[s]
+                        return self._convert(msg, self._depths[s][0], self._info, received)
+                    if any(d > s for d in self._depths) and time.monotonic() > deadline - \
+                            0.5 * self.params["step_timeout_s"]:
+                        msg, received = self._arrays[s]
+                        self.diag.problem(f"no depth image for the observations at {s} ns: "
+                                          "deciding without the occupancy update")
+                        return self._convert(msg, None, None, received)
+                # perception skipped a frame (it does for a depth image without valid pixels,
+                # a stale pose...): after observation_wait_s decide on it with no detections,
+                # the camera pose from odometry + extrinsics - the lock-step loop must go on
+                now = time.monotonic()
+                for s in sorted(d for d in self._depths if d > after_ns and d not in self._arrays):
+                    depth_msg, received = self._depths[s]
+                    if now - received >= self.params["observation_wait_s"] and \
+                            s in self._odom_at and self._info is not None:
+                        self.diag.problem(f"no observation array for the frame at {s} ns "
+                                          f"after {self.params['observation_wait_s']} s: "
+                                          "deciding with no detections")
+                        return self._convert_without_observations(s, depth_msg, received)
+                if time.monotonic() > deadline:
+                    raise GoalAborted(f"no observation array newer than {after_ns} ns within "
+                                      f"{self.params['step_timeout_s']} s (is perception_node "
+                                      "running?)")
+                self._cond.wait(0.1)
+
+    def _convert_without_observations(self, stamp_ns: int, depth_msg, received) -> FrameInput:
+        x, y, yaw = self._odom_at[stamp_ns]
+        T_map_base = np.eye(4)
+        c, s = math.cos(yaw), math.sin(yaw)
+        T_map_base[:2, :2] = [[c, -s], [s, c]]
+        T_map_base[:2, 3] = [x, y]
+        depth, K = self._depth_and_k(depth_msg, self._info)
+        return FrameInput(stamp_ns, [], depth, K, T_map_base @ self.T_base_cam, (x, y, yaw),
+                          received)
+
+    def _depth_and_k(self, depth_msg, info):
+        try:
+            depth = depth_to_metres(depth_msg, max_m=self.params["depth_max_m"])
+            return depth, intrinsics_matrix(info, depth.shape[1], depth.shape[0])
+        except FrameError as exc:
+            self.diag.problem(f"depth/camera_info unusable ({exc}): no occupancy update")
+            return None, None
+
+    def _convert(self, msg, depth_msg, info, received) -> FrameInput:
+        obs = observations_from_msg(msg)
+        T = pose_matrix(msg.camera_pose.position, msg.camera_pose.orientation)
+        depth, K = self._depth_and_k(depth_msg, info) if depth_msg is not None else (None, None)
+        return FrameInput(stamp_to_ns(msg.header.stamp), obs, depth, K, T,
+                          robot_pose_from_msg(msg.robot_pose), received)
+
+    def publish_action(self, action: str, stamp_ns: int) -> int:
+        from dgn_ros.nodes.ros_conversions import ns_to_stamp
+
+        self._sequence += 1
+        msg = self._DiscreteAction(action=action, sequence=self._sequence)
+        msg.header.stamp = ns_to_stamp(stamp_ns)
+        msg.header.frame_id = "base_link"
+        self.action_pub.publish(msg)
+        return self._sequence
+
+    def wait_step_done(self, seq: int, goal_handle) -> bool:
+        deadline = time.monotonic() + self.params["step_timeout_s"]
+        with self._cond:
+            while self._step_done < seq:
+                if goal_handle.is_cancel_requested:
+                    return False
+                if time.monotonic() > deadline:
+                    raise GoalAborted(f"sim/step_done for action {seq} not seen within "
+                                      f"{self.params['step_timeout_s']} s (is sim_node running?)")
+                self._cond.wait(0.1)
+        return True
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(DecisionNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,433 @@
+"""perception_node: RGB-D camera topics + odometry → ``dgn/observations`` (paper Sec. III-A.1).
+
+Colour, aligned depth and (ground-truth backend only) ``sim/instance_ids`` are synchronised by
+stamp in small stamp-keyed buffers (``sync_tolerance_s``; 0 = exact). Each matched frame uses
+the latest ``camera_info`` and the odometry pose closest in time to the frame; the camera pose
+is that base pose times the extrinsics parameters (``camera_height_m``, ``camera_pitch_deg``,
+``camera_forward_m``; no TF: tf2 is not on PyPI). It then runs
+:class:`dgn_ros.perception.pipeline.InstancePerception` and publishes an
+``InstanceObservationArray`` in ``map`` (odom == map in the simulator).
+
+Faults never stop the node. A frame with a wrong encoding, colour/depth size mismatch, missing
+or mis-sized camera_info, depth with no valid pixel, no pose yet ("missing pose") or a pose
+further than ``max_pose_age_s`` from the frame ("stale pose") is skipped with one warning,
+reported as WARN on /diagnostics. NaN/inf depth pixels are treated as invalid (like 0): such a
+frame is still processed, from its valid pixels only (counted as ``frames_with_invalid_depth``).
+
+Serves ``describe_goal_image``. With the ground_truth backend the goal image is segmented with
+``sim/goal_instance_ids`` (latched by sim_node, same stamp as the goal image; a request image
+with a zero stamp takes the latest goal ids).
+
+    ros2 run dgn_ros perception_node --ros-args -p detector_backend:=nanodet \\
+        -r camera/camera/color/image_raw:=/camera/color/image_raw
+"""
+
+from __future__ import annotations
+
+import array
+import json
+import math
+import time
+from collections import OrderedDict, deque
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from dgn_ros.nodes.diagnostics import NodeDiagnostics
+from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
+from dgn_ros.nodes.ros_conversions import (FrameError, base_to_optical, color_to_rgb,
+                                           depth_to_metres, image_to_array, intrinsics_matrix,
+                                           pose_matrix, stamp_to_ns)
+from dgn_ros.nodes.runner import run_node
+from dgn_ros.nodes.sim_node import COLOR_TOPIC, DEPTH_TOPIC, INFO_TOPIC
+
+PARAMETERS = [
+    ParameterSpec("config_file", "", "perception config YAML; empty: config/perception.yaml"),
+    ParameterSpec("detector_backend", "", "overrides detector.backend of the config; empty: "
+                  "the config's", choices=("", "nanodet", "yolov5", "yolov8", "ground_truth")),
+    ParameterSpec("detector_model", "", "overrides detector.model (ONNX path); empty: config's"),
+    ParameterSpec("keypoint_backend", "", "overrides keypoints.backend; empty: the config's",
+                  choices=("", "xfeat", "orb", "akaze", "superpoint")),
+    ParameterSpec("reliability", "reliable", "QoS reliability of the camera subscriptions "
+                  "(best_effort also matches reliable publishers)",
+                  choices=("reliable", "best_effort")),
+    ParameterSpec("sync_tolerance_s", 0.0, "largest colour/depth stamp difference that still "
+                  "pairs them; 0: exact stamps", minimum=0.0, maximum=1.0),
+    ParameterSpec("sync_buffer_size", 10, "frames kept per stream while waiting for a partner",
+                  minimum=1, maximum=1000),
+    ParameterSpec("max_pose_age_s", 0.25, "largest |odom stamp - frame stamp| accepted",
+                  minimum=0.0, maximum=60.0),
+    ParameterSpec("pose_wait_s", 0.1, "wall seconds a synchronised frame waits for an odometry "
+                  "message at or after its stamp before the nearest older one is used",
+                  minimum=0.0, maximum=5.0),
+    ParameterSpec("camera_height_m", 0.9, "optical centre above base_link (sim: 0.9)",
+                  minimum=0.0, maximum=5.0),
+    ParameterSpec("camera_pitch_deg", 0.0, "camera tilt, positive looks down", minimum=-90.0,
+                  maximum=90.0),
+    ParameterSpec("camera_forward_m", 0.0, "optical centre ahead of base_link", minimum=-5.0,
+                  maximum=5.0),
+    ParameterSpec("map_frame", "map", "frame_id of the published observations"),
+]
+
+RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class StampBuffer:
+    """The last few messages of one stream keyed by stamp (ns)."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self.items: OrderedDict[int, object] = OrderedDict()
+        self.arrival: dict[int, float] = {}  # stamp -> time.monotonic() of arrival
+
+    def add(self, stamp_ns: int, msg) -> None:
+        self.items[stamp_ns] = msg
+        self.arrival[stamp_ns] = time.monotonic()
+        while len(self.items) > self.size:
+            old, _ = self.items.popitem(last=False)
+            self.arrival.pop(old, None)
+
+    def nearest(self, stamp_ns: int, tolerance_ns: int):
+        """(stamp, msg) closest to ``stamp_ns`` within the tolerance, or None."""
+        if stamp_ns in self.items:
+            return stamp_ns, self.items[stamp_ns]
+        best = min(self.items, key=lambda s: abs(s - stamp_ns), default=None)
+        if best is None or abs(best - stamp_ns) > tolerance_ns:
+            return None
+        return best, self.items[best]
+
+    def drop_through(self, stamp_ns: int) -> None:
+        for s in [s for s in self.items if s <= stamp_ns]:
+            del self.items[s]
+            self.arrival.pop(s, None)
+
+
+def pose_to_msg(T: np.ndarray):
+    """geometry_msgs/Pose from a 4x4 transform."""
+    from geometry_msgs.msg import Pose
+
+    R = T[:3, :3]
+    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0,
+                      R[2, 1] - R[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0,
+                      R[0, 2] - R[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0,
+                      R[1, 0] - R[0, 1])
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in T[:3, 3])
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = x, y, z, w
+    return pose
+
+
+class _FixedSegmentation:
+    """A detector stand-in that always segments with one given instance-id image."""
+
+    def __init__(self, detector, segmentation: np.ndarray):
+        self.detector, self.segmentation, self.name = detector, segmentation, detector.name
+
+    def detect(self, rgb, segmentation=None):
+        return self.detector.detect(rgb, segmentation=self.segmentation)
+
+
+class PerceptionNode(Node):
+    def __init__(self):
+        super().__init__("perception_node")
+        from dgn_interfaces.msg import InstanceObservationArray
+        from dgn_interfaces.srv import DescribeGoalImage
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import CameraInfo, Image
+        from std_msgs.msg import String
+
+        from dgn_ros.nodes.ros_conversions import sensor_qos
+        from dgn_ros.perception.backprojection import CameraIntrinsics
+        from dgn_ros.perception.config import load_perception_config
+        from dgn_ros.perception.pipeline import InstancePerception
+
+        self.params = p = declare_parameters(self, PARAMETERS)
+        overrides = {}
+        if p["detector_backend"]:
+            overrides["detector.backend"] = p["detector_backend"]
+        if p["detector_model"]:
+            overrides["detector.model"] = p["detector_model"]
+        if p["keypoint_backend"]:
+            overrides["keypoints.backend"] = p["keypoint_backend"]
+        self.config = load_perception_config(p["config_file"] or None, overrides)
+        self.ground_truth = self.config.detector.backend == "ground_truth"
+        self.perception = InstancePerception.from_config(
+            self.config, CameraIntrinsics.from_fov(640, 480, 90.0), id_to_category={})
+        self.T_base_camera = base_to_optical(p["camera_height_m"], p["camera_pitch_deg"],
+                                             p["camera_forward_m"])
+        size = p["sync_buffer_size"]
+        self.color = StampBuffer(size)
+        self.depth = StampBuffer(size)
+        self.ids = StampBuffer(size)
+        self.odom: deque = deque(maxlen=200)  # (stamp_ns, msg)
+        self.camera_info = None
+        self.labels: dict[int, str] | None = None
+        self.goal_ids: dict[int, np.ndarray] = {}  # goal image stamp -> instance ids
+        self.tolerance_ns = int(p["sync_tolerance_s"] * 1e9)
+        self.diag = NodeDiagnostics(self)
+        self.diag.set("detector", self.config.detector.backend)
+        self.diag.set("keypoints", self.config.keypoints.backend)
+
+        qos = sensor_qos(p["reliability"])
+        self.pub = self.create_publisher(InstanceObservationArray, "dgn/observations", RELIABLE)
+        self.create_subscription(Image, COLOR_TOPIC, self.on_color, qos)
+        self.create_subscription(Image, DEPTH_TOPIC, self.on_depth, qos)
+        self.create_subscription(CameraInfo, INFO_TOPIC, self.on_info, qos)
+        self.create_subscription(Odometry, "odom", self.on_odom, RELIABLE)
+        if self.ground_truth:
+            self.create_subscription(Image, "sim/instance_ids", self.on_ids, qos)
+            self.create_subscription(String, "sim/instance_labels", self.on_labels, LATCHED)
+            self.create_subscription(Image, "sim/goal_instance_ids", self.on_goal_ids, LATCHED)
+        self.create_service(DescribeGoalImage, "describe_goal_image", self.on_describe)
+        self.create_timer(0.05, self._on_timer)
+        self.get_logger().info(f"perception_node ready: detector {self.config.detector.backend}"
+                               f", keypoints {self.config.keypoints.backend}")
+
+    # -- inputs ---------------------------------------------------------------------------
+    def on_color(self, msg) -> None:
+        if len(self.color.items) >= self.color.size:
+            self._report_unmatched(next(iter(self.color.items)))
+        self.color.add(stamp_to_ns(msg.header.stamp), msg)
+        self.try_frames()
+
+    def _report_unmatched(self, stamp: int) -> None:
+        """The oldest colour frame leaves the buffer without partner: say which is missing."""
+        missing = []
+        if self.depth.nearest(stamp, self.tolerance_ns) is None:
+            missing.append(f"depth image ({DEPTH_TOPIC})")
+        if self.ground_truth and self.ids.nearest(stamp, self.tolerance_ns) is None:
+            missing.append("sim/instance_ids (the ground_truth backend needs sim_node's "
+                           "publish_segmentation)")
+        if missing:
+            self.diag.problem(f"frame {stamp / 1e9:.3f} skipped: no {' and no '.join(missing)} "
+                              f"with its stamp within sync_tolerance_s "
+                              f"{self.params['sync_tolerance_s']:g}")
+
+    def on_depth(self, msg) -> None:
+        self.depth.add(stamp_to_ns(msg.header.stamp), msg)
+        self.try_frames()
+
+    def on_ids(self, msg) -> None:
+        self.ids.add(stamp_to_ns(msg.header.stamp), msg)
+        self.try_frames()
+
+    def on_info(self, msg) -> None:
+        self.camera_info = msg
+
+    def on_odom(self, msg) -> None:
+        self.odom.append((stamp_to_ns(msg.header.stamp), msg))
+        if self.color.items:
+            self.try_frames()
+
+    def on_labels(self, msg) -> None:
+        try:
+            data = json.loads(msg.data)
+            self.labels = {int(k): str(v) for k, v in data.items()}
+        except (ValueError, AttributeError) as exc:
+            self.diag.problem(f"sim/instance_labels: not a JSON object of id -> type ({exc})")
+            return
+        self.perception.detector.id_to_category = dict(self.labels)
+        self.diag.set("instance_labels", len(self.labels))
+
+    def on_goal_ids(self, msg) -> None:
+        try:
+            ids = image_to_array(msg, ("32SC1",), "sim/goal_instance_ids")
+        except FrameError as exc:
+            self.diag.problem(str(exc))
+            return
+        self.goal_ids = {stamp_to_ns(msg.header.stamp): ids}
+
+    def _on_timer(self) -> None:
+        if self.color.items:
+            self.try_frames()
+
+    # -- synchronisation ------------------------------------------------------------------
+    def try_frames(self) -> None:
+        """Process every colour frame whose partners (depth, ids) are there, oldest first."""
+        for stamp in list(self.color.items):
+            depth = self.depth.nearest(stamp, self.tolerance_ns)
+            if depth is None:
+                continue
+            ids = None
+            if self.ground_truth:
+                ids = self.ids.nearest(stamp, self.tolerance_ns)
+                if ids is None:
+                    continue
+            if self._pose_may_come(stamp):
+                break  # keep frame order: later frames wait behind this one
+            color = self.color.items[stamp]
+            self.color.drop_through(stamp)
+            self.depth.drop_through(depth[0])
+            if ids is not None:
+                self.ids.drop_through(ids[0])
+            self.process(stamp, color, depth[1], ids[1] if ids is not None else None)
+
+    def _pose_may_come(self, stamp: int) -> bool:
+        """True while a pose at or after the frame has not arrived yet but may (odometry on
+        another topic can be delivered after the images): wait up to ``pose_wait_s``."""
+        if self.odom and self.odom[-1][0] >= stamp:
+            return False
+        arrived = self.color.arrival.get(stamp, 0.0)
+        return time.monotonic() - arrived < self.params["pose_wait_s"]
+
+    def pose_at(self, stamp: int) -> np.ndarray:
+        if not self.odom:
+            raise FrameError("missing pose: no odometry received yet on "
+                             f"{self.resolve_topic_name('odom')}")
+        s, msg = min(self.odom, key=lambda item: abs(item[0] - stamp))
+        age = abs(s - stamp) / 1e9
+        if age > self.params["max_pose_age_s"]:
+            raise FrameError(f"stale pose: nearest odometry is {age:.3f} s from the frame "
+                             f"(max_pose_age_s {self.params['max_pose_age_s']:g})")
+        return pose_matrix(msg.pose.pose.position, msg.pose.pose.orientation)
+
+    # -- one frame ------------------------------------------------------------------------
+    def process(self, stamp: int, color_msg, depth_msg, ids_msg) -> None:
+        t0 = time.perf_counter()
+        try:
+            rgb = color_to_rgb(color_msg)
+            depth = depth_to_metres(depth_msg, max_m=1e9)
+            if depth.shape != rgb.shape[:2]:
+                raise FrameError(f"depth image is {depth.shape[1]}x{depth.shape[0]} but the "
+                                 f"colour image is {rgb.shape[1]}x{rgb.shape[0]}: depth must "
+                                 "be aligned to colour")
+            T_map_base = self.pose_at(stamp)
+            if self.camera_info is None:
+                raise FrameError("missing camera_info: none received yet on "
+                                 f"{self.resolve_topic_name(INFO_TOPIC)}")
+            h, w = depth.shape
+            k = intrinsics_matrix(self.camera_info, w, h)
+            non_finite = depth_msg.encoding == "32FC1" and not np.isfinite(
+                image_to_array(depth_msg, None, "depth image")).all()
+            if not (depth > 0).any():
+                raise FrameError("depth image has no valid pixel (all zero, NaN or inf)")
+            segmentation = None
+            if ids_msg is not None:
+                segmentation = image_to_array(ids_msg, ("32SC1",), "sim/instance_ids")
+                if segmentation.shape != depth.shape:
+                    raise FrameError(f"sim/instance_ids is {segmentation.shape[1]}x"
+                                     f"{segmentation.shape[0]}, the colour image {w}x{h}")
+                if self.labels is None:
+                    raise FrameError("ground_truth backend: no sim/instance_labels received")
+        except FrameError as exc:
+            self.diag.problem(f"frame {stamp / 1e9:.3f} skipped: {exc}")
+            return
+        if non_finite:
+            self.diag.count("frames_with_invalid_depth")
+        from dgn_ros.perception.backprojection import CameraIntrinsics
+
+        self.perception.intrinsics = CameraIntrinsics.from_k(k.reshape(-1), w, h)
+        T_map_camera = T_map_base @ self.T_base_camera
+        try:
+            result = self.perception.process(rgb, depth, T_map_camera, stamp / 1e9, "32FC1",
+                                             segmentation)
+        except ValueError as exc:
+            self.diag.problem(f"frame {stamp / 1e9:.3f} skipped: perception failed: {exc}")
+            return
+        self.pub.publish(self.to_message(color_msg, result, T_map_base, T_map_camera))
+        self.diag.count("frames")
+        self.diag.latency("frame", time.perf_counter() - t0)
+        for key, ms in result.timings_ms.items():
+            self.diag.latency(key, ms / 1e3)
+        self.diag.set("last_observations", len(result.observations))
+
+    def to_message(self, color_msg, result, T_map_base, T_map_camera):
+        from dgn_interfaces.msg import InstanceObservation, InstanceObservationArray
+        from geometry_msgs.msg import Point
+
+        out = InstanceObservationArray()
+        out.header.stamp = color_msg.header.stamp
+        out.header.frame_id = self.params["map_frame"]
+        out.robot_pose = pose_to_msg(T_map_base)
+        out.camera_pose = pose_to_msg(T_map_camera)
+        out.f_ext_categories = list(self.perception.categories)
+        labels = {tuple(d.box_xyxy): d.label for d in result.detections}
+        for i, obs in enumerate(result.observations):
+            m = InstanceObservation()
+            m.category = obs.category
+            m.detector_label = "" if self.ground_truth else labels.get(tuple(obs.bbox), "")
+            m.score = float(obs.score)
+            m.bbox = [float(v) for v in obs.bbox]
+            m.position = Point(x=float(obs.position[0]), y=float(obs.position[1]),
+                               z=float(obs.position[2]))
+            m.f_ext = [float(v) for v in result.fext[i]] if len(result.fext) else []
+            kp = np.asarray(obs.keypoints, np.float32).reshape(-1)
+            desc = np.asarray(obs.descriptors, np.float32)
+            m.keypoints = array.array("f", kp.tobytes())
+            m.descriptors = array.array("f", np.ascontiguousarray(desc).tobytes())
+            m.descriptor_size = int(desc.shape[1]) if desc.ndim == 2 else 0
+            m.stamp = color_msg.header.stamp  # every instance of the frame: the frame time
+            m.instance_hint = int(obs.instance_hint)
+            out.observations.append(m)
+        return out
+
+    # -- goal image ---------------------------------------------------------------------
+    def on_describe(self, request, response):
+        from dgn_ros.core.vocabulary import coco_to_thor
+
+        try:
+            rgb = color_to_rgb(request.image, "goal image")
+        except FrameError as exc:
+            response.success = False
+            response.message = str(exc)
+            self.diag.problem(f"describe_goal_image: {exc}")
+            return response
+        detector = self.perception.detector
+        if self.ground_truth:
+            stamp = stamp_to_ns(request.image.header.stamp)
+            # an unstamped goal image (e.g. loaded from a file) takes the latest goal ids
+            seg = self.goal_ids.get(stamp) if stamp else next(iter(self.goal_ids.values()),
+                                                               None)
+            if seg is None or seg.shape != rgb.shape[:2]:
+                response.success = False
+                response.message = ("ground_truth backend: no sim/goal_instance_ids with the "
+                                    "goal image's stamp and size (load the episode first)")
+                self.diag.problem(f"describe_goal_image: {response.message}")
+                return response
+            detector = _FixedSegmentation(detector, seg)
+        saved = self.perception.detector
+        self.perception.detector = detector
+        try:
+            category, points, descriptors = self.perception.describe_goal_image(rgb)
+            detections = detector.detect(rgb)
+        except ValueError as exc:
+            response.success = False
+            response.message = f"describe_goal_image failed: {exc}"
+            return response
+        finally:
+            self.perception.detector = saved
+        if category is None:
+            response.success = False
+            response.message = "no object of the vocabulary found in the goal image"
+        else:
+            h, w = rgb.shape[:2]
+            cats = frozenset(self.perception.categories)
+            best = max((d for d in detections if coco_to_thor(d.label, cats) == category),
+                       key=lambda d: d.score * math.sqrt(
+                           max(d.box_xyxy[2] - d.box_xyxy[0], 0) *
+                           max(d.box_xyxy[3] - d.box_xyxy[1], 0) / float(h * w)))
+            response.success = True
+            response.message = f"goal: {category}"
+            response.category = category
+            response.score = float(best.score)
+            response.bbox = [float(v) for v in best.box_xyxy]
+        points = np.asarray(points, np.float32)
+        descriptors = np.asarray(descriptors, np.float32)
+        response.keypoints = array.array("f", np.ascontiguousarray(points).tobytes())
+        response.descriptors = array.array("f", np.ascontiguousarray(descriptors).tobytes())
+        response.descriptor_size = int(descriptors.shape[1]) if descriptors.ndim == 2 else 0
+        return response
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(PerceptionNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

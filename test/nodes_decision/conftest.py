@@ -1,0 +1,40 @@
+"""Fixtures of the decision/planner tests: the isolated ROS 2 environment (``ros_env``) and
+child processes (``procs``) of test/tools/ros_procs.py. Test modules import helpers from
+ros_procs, never from conftest."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+
+from ros_procs import procs, ros_env  # noqa: E402,F401  (pytest fixtures)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture
+def client_node(ros_env, monkeypatch):
+    """An rclpy node in this process on the test graph's domain, spun in a background thread."""
+    import threading
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import MultiThreadedExecutor
+
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY",
+                "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        if key in ros_env:
+            monkeypatch.setenv(key, ros_env[key])
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("decision_test_client", context=ctx)
+    executor = MultiThreadedExecutor(num_threads=3, context=ctx)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    yield node
+    executor.shutdown(timeout_sec=2.0)
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)

@@ -1,0 +1,127 @@
+"""decision_node as a separate process against a lock-step stand-in simulator in the test
+(graph_helpers.FakeSim): the action loop, feedback, sequences, cancel, the goal_category
+fallback without describe_goal_image, and the message conversions."""
+
+import numpy as np
+import pytest
+
+from graph_helpers import FakeSim, wait_future, wait_until
+from ros_procs import tool
+
+
+def start_decision(procs, ros_env, *params):
+    args = [tool("decision_node"), "--ros-args", "-p", "log_priors:=false",
+            "-p", "describe_timeout_s:=0.5", "-p", "step_timeout_s:=20.0"]
+    for p in params:
+        args += ["-p", p]
+    node = procs(args, ros_env)
+    node.wait_for(r"decision node ready", timeout=40)
+    return node
+
+
+def action_client(client_node):
+    from rclpy.action import ActionClient
+
+    from dgn_interfaces.action import NavigateToImage
+
+    client = ActionClient(client_node, NavigateToImage, "navigate_to_image")
+    assert client.wait_for_server(timeout_sec=20.0)
+    return client, NavigateToImage
+
+
+def goal_image_msg():
+    from dgn_ros.nodes.ros_conversions import array_to_image
+
+    return array_to_image(np.zeros((48, 64, 3), np.uint8), "rgb8")
+
+
+def test_goal_runs_lock_step_with_feedback_and_result(procs, ros_env, client_node):
+    dec = start_decision(procs, ros_env, "goal_category:=Television")
+    sim = FakeSim(client_node, objects=[("Television", 1.5, 0.0), ("Sofa", -1.0, 1.0)])
+    wait_until(sim.connected, 20, "decision node subscribed")
+    sim.publish_frame()
+    client, Action = action_client(client_node)
+    feedback = []
+    sent = client.send_goal_async(Action.Goal(goal_image=goal_image_msg(), max_steps=40),
+                                  feedback_callback=lambda m: feedback.append(m.feedback))
+    handle = wait_future(sent, 20)
+    assert handle.accepted
+    result = wait_future(handle.get_result_async(), 90).result
+    # feedback travels on its own topic: the last one ("done") may come after the result
+    wait_until(lambda: feedback and feedback[-1].state == "done", 10, "the final feedback")
+    dec.wait_for(r"using goal_category 'Television'", timeout=5)
+    moves = [a for a, _ in sim.actions if a != "Done"]
+    assert result.steps == len(moves) <= 40
+    seqs = [s for _, s in sim.actions]
+    assert seqs == list(range(1, len(seqs) + 1))      # increasing, no gaps
+    steps = [f.step for f in feedback if f.state not in ("describing_goal", "done")]
+    assert steps == list(range(1, result.steps + 1))  # one feedback per step
+    assert feedback[0].state == "describing_goal" and feedback[-1].state == "done"
+    # the goal stands 1.5 m ahead in plain view: the navigator approaches it and says Done
+    assert result.success and sim.actions[-1][0] == "Done"
+    # the sub-target of the approach is the IKG node of the television, at its position
+    tv = [f for f in feedback if f.current_subtarget_category == "Television"]
+    assert tv and tv[0].state in ("approaching", "verifying")
+    assert tv[0].current_subtarget_position.x == pytest.approx(1.5, abs=0.01)
+    assert result.message == "navigator said Done"
+    assert result.path_length == pytest.approx(0.25 * sum(a.startswith("Move") for a in moves),
+                                               abs=1e-3)
+
+
+def test_cancel_and_budget(procs, ros_env, client_node):
+    start_decision(procs, ros_env, "goal_category:=Toilet")
+    sim = FakeSim(client_node, objects=[("Sofa", -1.0, 1.0)], wall_m=4.0)
+    wait_until(sim.connected, 20, "decision node subscribed")
+    sim.publish_frame()
+    client, Action = action_client(client_node)
+    feedback = []
+    handle = wait_future(client.send_goal_async(
+        Action.Goal(goal_image=goal_image_msg(), max_steps=400),
+        feedback_callback=lambda m: feedback.append(m.feedback)), 20)
+    wait_until(lambda: len(feedback) >= 4, 60, "4 feedback messages")
+    wait_future(handle.cancel_goal_async(), 20)
+    res = wait_future(handle.get_result_async(), 30)
+    assert res.result.message == "canceled" and not res.result.success
+    # the budget: with a step budget of 3 the goal ends after 3 actions, unsuccessful
+    n_before = len(sim.actions)
+    handle = wait_future(client.send_goal_async(Action.Goal(goal_image=goal_image_msg(),
+                                                            max_steps=3)), 20)
+    r = wait_future(handle.get_result_async(), 60).result
+    if r.message != "navigator said Done":
+        assert not r.success and r.steps == 3 and "step budget of 3" in r.message
+    assert len(sim.actions) - n_before == r.steps + (1 if r.success else 0)
+
+
+def test_goal_without_category_is_aborted_clearly(procs, ros_env, client_node):
+    dec = start_decision(procs, ros_env)
+    client, Action = action_client(client_node)
+    handle = wait_future(client.send_goal_async(Action.Goal(goal_image=goal_image_msg())), 20)
+    res = wait_future(handle.get_result_async(), 30)
+    assert not res.result.success
+    assert "describe_goal_image is not available" in res.result.message
+    assert "goal_category is empty" in res.result.message
+    dec.wait_for(r"goal aborted", timeout=5)
+
+
+def test_observation_array_conversion():
+    from dgn_interfaces.msg import InstanceObservation, InstanceObservationArray
+
+    from dgn_ros.nodes.decision_node import observations_from_msg
+    from dgn_ros.nodes.ros_conversions import FrameError
+
+    arr = InstanceObservationArray()
+    o = InstanceObservation(category="Chair", score=0.5, bbox=[1.0, 2.0, 3.0, 4.0])
+    o.position.x, o.position.y, o.position.z = 1.0, 2.0, 0.3
+    o.keypoints = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    o.descriptors = [float(v) for v in range(12)]
+    o.descriptor_size = 4
+    o.stamp.sec = 3
+    arr.observations.append(o)
+    (ob,) = observations_from_msg(arr)
+    assert ob.category == "Chair" and ob.bbox == (1.0, 2.0, 3.0, 4.0)
+    assert np.allclose(ob.position, [1.0, 2.0, 0.3]) and ob.stamp == pytest.approx(3.0)
+    assert ob.keypoints.shape == (3, 2) and ob.descriptors.shape == (3, 4)
+    assert ob.descriptors[2, 3] == 11.0
+    o.descriptor_size = 5
+    with pytest.raises(FrameError, match="12 descriptor values for 3 keypoints x 5"):
+        observations_from_msg(arr)

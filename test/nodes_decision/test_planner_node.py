@@ -1,0 +1,128 @@
+"""planner_node as a separate process: a synthetic depth stream (a wall 2 m ahead) builds the
+grid published on dgn/map; plan_path goes around the wall; a dgn/path is followed on cmd_vel."""
+
+import math
+
+import numpy as np
+
+from graph_helpers import K, H, W, wait_future, wait_until
+from ros_procs import tool
+
+
+def test_map_plan_path_and_path_following(procs, ros_env, client_node):
+    from geometry_msgs.msg import PoseStamped, Twist
+    from nav_msgs.msg import OccupancyGrid, Odometry, Path
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import CameraInfo, Image
+
+    from dgn_interfaces.srv import PlanPath
+    from dgn_ros.nodes.ros_conversions import (array_to_image, camera_info_from_k, ns_to_stamp,
+                                              quaternion_from_yaw)
+
+    planner = procs([tool("planner_node"), "--ros-args", "-p", "map_period_s:=0.0",
+                     "-p", "execute_actions:=true",
+                     "-p", "reliability:=reliable"], ros_env)
+    planner.wait_for(r"planner node ready", timeout=40)
+    node = client_node
+    rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    pub_depth = node.create_publisher(Image, "camera/camera/aligned_depth_to_color/image_raw",
+                                      rel)
+    pub_info = node.create_publisher(CameraInfo, "camera/camera/color/camera_info", rel)
+    pub_odom = node.create_publisher(Odometry, "odom", rel)
+    pub_path = node.create_publisher(Path, "dgn/path", 10)
+    maps, cmds = [], []
+    node.create_subscription(OccupancyGrid, "dgn/map", maps.append, QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    node.create_subscription(Twist, "cmd_vel", cmds.append, 10)
+    wait_until(lambda: pub_depth.get_subscription_count() and pub_odom.get_subscription_count()
+               and pub_info.get_subscription_count(), 20, "planner subscribed")
+
+    # a wall 2 m ahead, 1.4 m wide (x right in the optical frame: columns), floor to 1.2 m
+    u = np.arange(W)
+    lateral = (u - K[0, 2]) / K[0, 0] * 2.0
+    depth = np.zeros((H, W), np.float32)
+    depth[:, np.abs(lateral) <= 0.7] = 2.0
+    stamp_ns = 1_000_000_000
+
+    def send(yaw):
+        nonlocal stamp_ns
+        stamp_ns += 100_000_000
+        stamp = ns_to_stamp(stamp_ns)
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.pose.pose.orientation = quaternion_from_yaw(yaw)
+        pub_odom.publish(odom)
+        pub_info.publish(camera_info_from_k(K, W, H, stamp, "cam"))
+        pub_depth.publish(array_to_image(depth, "32FC1", stamp, "cam"))
+
+    for _ in range(3):
+        send(0.0)
+    wait_until(lambda: len(maps) > 0, 20, "dgn/map")
+    grid = maps[-1]
+    res = grid.info.resolution
+    data = np.array(grid.data, np.int8).reshape(grid.info.height, grid.info.width)
+    col = int((2.05 - grid.info.origin.position.x) / res)
+    row = int((0.0 - grid.info.origin.position.y) / res)
+    assert (data[row - 2:row + 3, col - 1:col + 2] == 100).any()    # the wall
+    assert data[row, int((1.0 - grid.info.origin.position.x) / res)] == 0  # free before it
+
+    client = node.create_client(PlanPath, "plan_path")
+    assert client.wait_for_service(timeout_sec=20)
+    req = PlanPath.Request()
+    req.start.pose.orientation = quaternion_from_yaw(0.0)
+    req.goal.pose.position.x = 3.0
+    req.goal_tolerance = 0.2
+    resp = wait_future(client.call_async(req), 20)
+    assert resp.success, resp.message
+    xy = np.array([(p.pose.position.x, p.pose.position.y) for p in resp.path.poses])
+    assert math.hypot(xy[-1, 0] - 3.0, xy[-1, 1]) <= 0.25
+    assert np.abs(xy[:, 1]).max() > 0.7       # around the wall, not through it
+    assert resp.length > 3.0 and resp.actions
+
+    far = PlanPath.Request()
+    far.goal.pose.position.x = 2.05           # inside the wall, no tolerance to step off
+    far.goal_tolerance = 0.01
+    bad = wait_future(client.call_async(far), 20)
+    assert not bad.success and "no collision-free path" in bad.message
+
+    # execution: follow a straight path from the current odometry pose (0, 0, 0)
+    path = Path()
+    path.header.frame_id = "map"
+    for x in (0.0, 0.5, 1.0):
+        ps = PoseStamped()
+        ps.pose.position.x = x
+        path.poses.append(ps)
+    wait_until(lambda: pub_path.get_subscription_count(), 20, "planner on dgn/path")
+    pub_path.publish(path)
+    wait_until(lambda: len(cmds) >= 3, 20, "cmd_vel")
+    assert all(0.0 < c.linear.x <= 0.3 + 1e-9 for c in cmds[:3])
+    assert all(abs(c.angular.z) < 1e-6 for c in cmds[:3])   # straight ahead
+    # odometry at the end: a zero twist, then nothing more
+    odom = Odometry()
+    odom.header.stamp = ns_to_stamp(stamp_ns + 1)
+    odom.pose.pose.position.x = 0.98
+    odom.pose.pose.orientation.w = 1.0
+    pub_odom.publish(odom)
+    planner.wait_for(r"path end reached", timeout=20)
+    wait_until(lambda: any(c.linear.x == 0.0 and c.angular.z == 0.0 for c in cmds), 10,
+               "a zero twist at the path's end")
+
+    # a discrete action on a real base: RotateLeft turns left in place until odometry shows
+    # the new heading, then dgn/step_done reports its sequence
+    from dgn_interfaces.msg import DiscreteAction
+    from std_msgs.msg import UInt64
+
+    done = []
+    node.create_subscription(UInt64, "dgn/step_done", lambda m: done.append(m.data), rel)
+    pub_action = node.create_publisher(DiscreteAction, "dgn/action", rel)
+    wait_until(lambda: pub_action.get_subscription_count(), 20, "planner on dgn/action")
+    n = len(cmds)
+    pub_action.publish(DiscreteAction(action="RotateLeft", sequence=7))
+    wait_until(lambda: len(cmds) >= n + 3, 20, "cmd_vel for the action")
+    assert all(c.linear.x == 0.0 and c.angular.z > 0 for c in cmds[n:n + 3])
+    assert not done
+    odom.header.stamp = ns_to_stamp(stamp_ns + 2)
+    odom.pose.pose.orientation = quaternion_from_yaw(math.pi / 2)
+    pub_odom.publish(odom)
+    wait_until(lambda: done == [7], 20, "dgn/step_done 7")

@@ -1,0 +1,211 @@
+"""A test peer for the node-graph tests, run as its own process on the test's domain.
+
+    graph_peer.py publish FRAMES.json   publish each frame (a list of {category, position,
+                                        hint}) on dgn/observations, waiting after each for the
+                                        dgn/ikg snapshot that includes it; prints the last one
+    graph_peer.py snapshot              print the current (latched) dgn/ikg snapshot
+    graph_peer.py trigger SERVICE       call a std_srvs/Trigger service
+    graph_peer.py query CATEGORY        call query_priors
+    graph_peer.py markers               print a summary of one dgn/ikg_markers message
+    graph_peer.py diagnostics NODE KEY MIN   wait until NODE's /diagnostics KEY >= MIN
+
+A frame may also be {"observations": [...], "depth_m": D}: a flat wall at depth D is then
+published as aligned depth + camera_info with the same stamp first (camera 0.9 m up, along x).
+
+Every result is one line ``RESULT <json>``; failures exit 1 with a message.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+TIMEOUT_S = 30.0
+
+
+def snapshot_dict(msg) -> dict:
+    return {"revision": int(msg.revision),
+            "nodes": [{"id": int(n.id), "category": n.category, "sigma": int(n.sigma),
+                       "position": [n.position.x, n.position.y, n.position.z]}
+                      for n in msg.nodes],
+            "edges": [[int(e.source), int(e.target), float(e.path_length),
+                       float(e.obstacle_ratio)] for e in msg.edges],
+            "f_ext_categories": len(msg.f_ext_categories)}
+
+
+class Peer(Node):
+    def __init__(self):
+        super().__init__("graph_peer")
+        from dgn_interfaces.msg import IkgSnapshot
+
+        self.snapshot = None
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(IkgSnapshot, "dgn/ikg", self._on_snapshot, latched)
+
+    def _on_snapshot(self, msg):
+        self.snapshot = msg
+
+    def spin_until(self, cond, what: str):
+        deadline = time.monotonic() + TIMEOUT_S
+        while not cond():
+            if time.monotonic() > deadline:
+                raise SystemExit(f"graph_peer: timed out waiting for {what}")
+            rclpy.spin_once(self, timeout_sec=0.1)
+
+
+def publish(peer: Peer, frames_file: str) -> dict:
+    from dgn_interfaces.msg import InstanceObservation, InstanceObservationArray
+
+    frames = json.loads(open(frames_file).read())
+    pub = peer.create_publisher(InstanceObservationArray, "dgn/observations", 10)
+    peer.spin_until(lambda: pub.get_subscription_count() > 0 and peer.snapshot is not None,
+                    "the ikg_node (subscription + first snapshot)")
+    for k, frame in enumerate(frames):
+        before = int(peer.snapshot.revision)
+        msg = InstanceObservationArray()
+        msg.header.frame_id = "map"
+        t = time.time()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int((t % 1) * 1e9)
+        msg.robot_pose.orientation.w = 1.0
+        msg.camera_pose.orientation.w = 1.0
+        if isinstance(frame, dict):          # {"observations": [...], "depth_m": wall depth}
+            publish_depth(peer, msg, float(frame["depth_m"]), k + 1)
+            frame = frame["observations"]
+        for ob in frame:
+            m = InstanceObservation(category=ob["category"], score=1.0,
+                                    instance_hint=int(ob.get("hint", -1)))
+            m.position.x, m.position.y, m.position.z = (float(v) for v in ob["position"])
+            m.stamp = msg.header.stamp
+            msg.observations.append(m)
+        pub.publish(msg)
+        peer.spin_until(lambda: int(peer.snapshot.revision) > before,
+                        f"the snapshot after frame {k}")
+    return snapshot_dict(peer.snapshot)
+
+
+def diagnostics_value(peer: Peer, node: str, key: str, minimum: float) -> str:
+    """Wait until the node's /diagnostics status reports ``key`` >= minimum."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    seen: dict = {}
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.hardware_id == node:
+                seen.update({kv.key: kv.value for kv in st.values})
+
+    sub = peer.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+    peer.spin_until(lambda: float(seen.get(key, "-1")) >= minimum,
+                    f"{node} diagnostics {key} >= {minimum}")
+    peer.destroy_subscription(sub)
+    return seen
+
+
+def publish_depth(peer: Peer, msg, depth_m: float, count: int) -> None:
+    """A camera at 0.9 m looking along map x (base_to_optical) seeing a flat wall at depth_m:
+    camera_info + 32FC1 depth with the observation array's stamp, camera_pose filled."""
+    import numpy as np
+    from sensor_msgs.msg import CameraInfo, Image
+
+    from dgn_ros.nodes.ros_conversions import array_to_image, base_to_optical, \
+        camera_info_from_k
+
+    if not hasattr(peer, "depth_pub"):
+        peer.depth_pub = peer.create_publisher(
+            Image, "camera/camera/aligned_depth_to_color/image_raw", 10)
+        peer.info_pub = peer.create_publisher(CameraInfo, "camera/camera/color/camera_info", 10)
+        peer.spin_until(lambda: peer.depth_pub.get_subscription_count() > 0
+                        and peer.info_pub.get_subscription_count() > 0,
+                        "depth and camera_info subscribers")
+    T = base_to_optical(0.9)
+    q = _quaternion(T[:3, :3])
+    msg.camera_pose.position.z = 0.9
+    (msg.camera_pose.orientation.x, msg.camera_pose.orientation.y,
+     msg.camera_pose.orientation.z, msg.camera_pose.orientation.w) = q
+    k = np.array([[128.0, 0, 127.5], [0, 128.0, 95.5], [0, 0, 1]])   # 90 deg, dense enough
+    peer.info_pub.publish(camera_info_from_k(k, 256, 192, msg.header.stamp))
+    peer.depth_pub.publish(array_to_image(np.full((192, 256), depth_m, np.float32), "32FC1",
+                                          msg.header.stamp))
+    # it holds this depth frame and the intrinsics now
+    seen = diagnostics_value(peer, "ikg_node", "depth_frames", count)
+    if float(seen.get("camera_info", "0")) < count:
+        diagnostics_value(peer, "ikg_node", "camera_info", count)
+
+
+def _quaternion(R) -> tuple[float, float, float, float]:
+    import math
+
+    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0,
+                      R[2, 1] - R[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0,
+                      R[0, 2] - R[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0,
+                      R[1, 0] - R[0, 1])
+    return x, y, z, w
+
+
+def markers(peer: Peer) -> dict:
+    from visualization_msgs.msg import MarkerArray
+
+    got = []
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    sub = peer.create_subscription(MarkerArray, "dgn/ikg_markers", got.append, latched)
+    peer.spin_until(lambda: any(len(m.markers) > 1 for m in got), "dgn/ikg_markers")
+    peer.destroy_subscription(sub)
+    m = next(m for m in got if len(m.markers) > 1)
+    return {"namespaces": sorted({x.ns for x in m.markers if x.ns}),
+            "texts": sorted(x.text for x in m.markers if x.text),
+            "line_points": sum(len(x.points) for x in m.markers if x.ns == "edges")}
+
+
+def main(argv: list[str]) -> int:
+    rclpy.init()
+    peer = Peer()
+    try:
+        cmd = argv[0]
+        if cmd == "publish":
+            out = publish(peer, argv[1])
+        elif cmd == "snapshot":
+            peer.spin_until(lambda: peer.snapshot is not None, "a dgn/ikg snapshot")
+            out = snapshot_dict(peer.snapshot)
+        elif cmd == "markers":
+            out = markers(peer)
+        elif cmd == "diagnostics":
+            out = diagnostics_value(peer, argv[1], argv[2], float(argv[3]))
+        elif cmd in ("trigger", "query"):
+            if cmd == "trigger":
+                from std_srvs.srv import Trigger as Srv
+                req, name = Srv.Request(), argv[1]
+            else:
+                from dgn_interfaces.srv import QueryPriors as Srv
+                req, name = Srv.Request(target_category=argv[1]), "query_priors"
+            client = peer.create_client(Srv, name)
+            if not client.wait_for_service(timeout_sec=TIMEOUT_S):
+                raise SystemExit(f"graph_peer: service {name} not available")
+            future = client.call_async(req)
+            peer.spin_until(future.done, f"the {name} response")
+            res = future.result()
+            if cmd == "trigger":
+                out = {"success": bool(res.success), "message": res.message}
+            else:
+                out = {"success": bool(res.success), "revision": int(res.priors.ekg_revision),
+                       "priors": {p.category: float(p.probability) for p in res.priors.priors}}
+        else:
+            raise SystemExit(f"graph_peer: unknown command {cmd!r}")
+        print("RESULT " + json.dumps(out), flush=True)
+    finally:
+        peer.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
