@@ -305,8 +305,7 @@ class PerceptionNode(Node):
             k = intrinsics_matrix(self.camera_info, w, h)
             non_finite = depth_msg.encoding == "32FC1" and not np.isfinite(
                 image_to_array(depth_msg, None, "depth image")).all()
-            if not (depth > 0).any():
-                raise FrameError("depth image has no valid pixel (all zero, NaN or inf)")
+            no_depth = not (depth > 0).any()
             segmentation = None
             if ids_msg is not None:
                 segmentation = image_to_array(ids_msg, ("32SC1",), "sim/instance_ids")
@@ -324,6 +323,14 @@ class PerceptionNode(Node):
 
         self.perception.intrinsics = CameraIntrinsics.from_k(k.reshape(-1), w, h)
         T_map_camera = T_map_base @ self.T_base_camera
+        if no_depth:
+            # Nothing can be placed in 3-D. The frame is skipped for perception (warning +
+            # /diagnostics) but an empty observation array still goes out with the poses, so
+            # that a consumer waiting for this frame (the decision loop) does not stall.
+            self.diag.problem(f"frame {stamp / 1e9:.3f} skipped: depth image has no valid "
+                              "pixel (all zero, NaN or inf)")
+            self.pub.publish(self.to_message(color_msg, None, T_map_base, T_map_camera))
+            return
         try:
             result = self.perception.process(rgb, depth, T_map_camera, stamp / 1e9, "32FC1",
                                              segmentation)
@@ -338,6 +345,7 @@ class PerceptionNode(Node):
         self.diag.set("last_observations", len(result.observations))
 
     def to_message(self, color_msg, result, T_map_base, T_map_camera):
+        """The observation array of one frame; ``result`` None gives an empty array."""
         from dgn_interfaces.msg import InstanceObservation, InstanceObservationArray
         from geometry_msgs.msg import Point
 
@@ -347,6 +355,8 @@ class PerceptionNode(Node):
         out.robot_pose = pose_to_msg(T_map_base)
         out.camera_pose = pose_to_msg(T_map_camera)
         out.f_ext_categories = list(self.perception.categories)
+        if result is None:  # a frame with nothing to report (see process)
+            return out
         labels = {tuple(d.box_xyxy): d.label for d in result.detections}
         for i, obs in enumerate(result.observations):
             m = InstanceObservation()

@@ -208,15 +208,20 @@ def test_faults_warn_skip_and_recover(ros_env, procs, probe):
     feed = FrameFeeder(probe)
     stamps = lambda: {a.header.stamp.sec for a in obs}  # noqa: E731
 
-    def fault(text, send, after=None, recover=True, period=1.0):
+    def fault(text, send, after=None, recover=True, period=1.0, empty_array=False):
         """Send the bad frame until the warning is on /diagnostics and in the log, then good
-        frames until one is processed."""
+        frames until one is processed. ``empty_array``: the skipped frame is answered with
+        an observation array holding no observation (so that a lock-step consumer goes on)."""
         sent = []
         probe.spin_until(lambda: probe.diagnostics_warn("perception_node", text),
                          timeout=20, what=f"WARN '{text}'", every=lambda: sent.append(send()),
                          period=period)
         node.wait_for(text.replace("(", r"\(").replace(")", r"\)"))
-        assert not stamps() & set(sent), f"a frame with '{text}' was processed"
+        if empty_array:
+            assert all(not a.observations for a in obs if a.header.stamp.sec in set(sent)), \
+                f"a frame with '{text}' produced observations"
+        else:
+            assert not stamps() & set(sent), f"a frame with '{text}' was processed"
         if after is not None:
             after()
         if not recover:
@@ -250,7 +255,8 @@ def test_faults_warn_skip_and_recover(ros_env, procs, probe):
     fault("no sim/instance_ids", lambda: feed.send_frame(ids=False), period=0.2)
     nan = np.full((HEIGHT, WIDTH), np.nan, np.float32)
     fault("depth image has no valid pixel", lambda: feed.send_frame(depth=nan,
-                                                                    depth_encoding="32FC1"))
+                                                                    depth_encoding="32FC1"),
+          empty_array=True)
     # partly NaN depth is no fault: invalid pixels are ignored and the frame is processed
     part = np.full((HEIGHT, WIDTH), 2.0, np.float32)
     part[:, ::2] = np.nan
