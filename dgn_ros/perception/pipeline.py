@@ -122,30 +122,34 @@ class InstancePerception:
                             ) -> tuple[str | None, np.ndarray, np.ndarray]:
         """The goal image's target category and keypoints (F_int of the target).
 
-        The target is the mapped detection with the highest ``score × sqrt(box area share)``:
-        a goal photo is taken of the target, so it is large and confident. Its keypoints are
-        those inside its box; with no mapped detection the category is None and all keypoints
-        of the image are returned. ``depth`` is accepted for symmetry and not needed.
+        The target is chosen by :func:`dgn_ros.perception.goal.choose_goal` (the detection the
+        image faces, preferring COCO-covered categories), the same rule the simulator agents
+        use. Its keypoints are those inside its box; with no mapped detection the category is
+        None and all keypoints of the image are returned. ``depth`` is accepted for symmetry
+        and not needed.
         """
+        from dgn_ros.core.vocabulary import COCO_TO_THOR
+        from dgn_ros.perception.goal import GoalCandidate, choose_goal
+
         detections = self.detector.detect(rgb)
         kps = self.extractor.extract(rgb) if self.extractor is not None else None
-        h, w = rgb.shape[:2]
-        best: tuple[float, Detection, str] | None = None
+        w = rgb.shape[1]
+        mapped = []
         for det in detections:
             category = coco_to_thor(det.label, frozenset(self.categories))
-            if category is None:
-                continue
-            x0, y0, x1, y1 = det.box_xyxy
-            rank = det.score * np.sqrt(max(x1 - x0, 0) * max(y1 - y0, 0) / float(h * w))
-            if best is None or rank > best[0]:
-                best = (rank, det, category)
+            if category is not None:
+                mapped.append((det, category))
+        pick = choose_goal([GoalCandidate(c, d.box_xyxy, d.mask, d.score) for d, c in mapped],
+                           w, preferred=COCO_TO_THOR.values())
         if kps is None:
             empty = np.zeros((0, 2), np.float32)
-            return (best[2] if best else None), empty, np.zeros((0, 0), np.float32)
-        if best is None:
+            return (None if pick is None else mapped[pick][1]), empty, np.zeros((0, 0),
+                                                                                np.float32)
+        if pick is None:
             return None, kps.points, kps.descriptors
-        inside = kps.inside(best[1].box_xyxy, best[1].mask)
-        return best[2], inside.points, inside.descriptors
+        det, category = mapped[pick]
+        inside = kps.inside(det.box_xyxy, det.mask)
+        return category, inside.points, inside.descriptors
 
 
 def describe_goal_image(rgb: np.ndarray, depth: np.ndarray | None = None,
