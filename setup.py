@@ -22,6 +22,7 @@ CONSOLE_SCRIPTS = [
     "dgn-frames-to-bag = dgn_ros.tools.frames_to_bag:main",
     "dgn-eval = dgn_ros.sim.eval_cli:main",
     "dgn-navigate = dgn_ros.tools.navigate:main",
+    "dgn-demo = dgn_ros.tools.demo:main",
     "dgn-replay-eval = dgn_ros.tools.replay_eval:main",
     "ekg_node = dgn_ros.nodes.ekg_node:main",
     "ikg_node = dgn_ros.nodes.ikg_node:main",

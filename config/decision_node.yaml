@@ -21,3 +21,4 @@
     depth_max_m: 20.0
     log_priors: true
     update_ekg_at_end: true
+    reset_ikg_on_goal: false    # true in launch_scripts/sim.yaml: each goal is a new house

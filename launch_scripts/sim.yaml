@@ -38,7 +38,8 @@ nodes:
   - name: decision_node
     executable: decision_node
     parameters: ["$(find-pkg-share dgn_ros)/config/decision_node.yaml"]
-    parameter_overrides: {wait_for_step_done: true, reliability: reliable}
+    parameter_overrides: {wait_for_step_done: true, reliability: reliable,
+                          reset_ikg_on_goal: true}
     required: true
   - name: planner_node
     executable: planner_node

@@ -108,6 +108,9 @@ PARAMETERS = [
                   maximum=100.0),
     ParameterSpec("log_priors", True, "ask ekg_node's query_priors for the goal (logging only)"),
     ParameterSpec("update_ekg_at_end", True, "call ekg/update_from_ikg after each goal"),
+    ParameterSpec("reset_ikg_on_goal", False,
+                  "call ikg/reset when a goal starts (a new environment per goal, as in "
+                  "simulator episodes; leave false on a robot that keeps its map)"),
 ]
 
 
@@ -240,6 +243,7 @@ class DecisionNode(Node):
                                                 callback_group=cb)
         self.priors_client = io.create_client(QueryPriors, "query_priors", callback_group=cb)
         self.update_client = io.create_client(Trigger, "ekg/update_from_ikg", callback_group=cb)
+        self.ikg_reset_client = io.create_client(Trigger, "ikg/reset", callback_group=cb)
         self.server = ActionServer(io, NavigateToImage, "navigate_to_image",
                                    execute_callback=self.execute,
                                    goal_callback=self.on_goal, cancel_callback=self.on_cancel,
@@ -351,6 +355,7 @@ class DecisionNode(Node):
         goal_handle.publish_feedback(feedback)
         category, keypoints, descriptors = self.describe_goal(goal)
         self.log_priors(category)
+        self.reset_ikg()
         nav = Navigator(self.dgn_cfg, ExternalKnowledgeGraph.from_dict(self.ekg_dict))
         self.navigator = nav
         nav.reset()
@@ -459,6 +464,18 @@ class DecisionNode(Node):
             top = sorted(resp.priors.priors, key=lambda e: -e.probability)[:5]
             self.get_logger().info("priors: " + ", ".join(
                 f"{e.category} {e.probability:.3f}" for e in top))
+
+    def reset_ikg(self) -> None:
+        from std_srvs.srv import Trigger
+
+        if not self.params["reset_ikg_on_goal"]:
+            return
+        if not self.ikg_reset_client.wait_for_service(timeout_sec=2.0):
+            self.diag.problem("reset_ikg_on_goal: ikg/reset is not available")
+            return
+        resp = self._call(self.ikg_reset_client, Trigger.Request(), 5.0)
+        if resp is None or not resp.success:
+            self.diag.problem("ikg/reset failed" + (f": {resp.message}" if resp else ""))
 
     def update_ekg(self) -> None:
         from std_srvs.srv import Trigger
