@@ -29,9 +29,13 @@ perception:
   miss_rate: 0.2
   false_positive_rate: 0.1
   confusion_rate: 0.05
+  keypoints: none         # F_int extractor: orb, akaze, xfeat or none (category-only); orb/xfeat
+                          # lose the goal on the sim's textures (dev SR 13.3 with orb), see sim/config.py
+  max_keypoints: 1024
+  detector_config: ""     # onnx mode: perception YAML ("" = config/perception.yaml, nanodet)
 evaluation:
   workers: 2
   agents: [oracle, random]
-  perception: gt
+  perception: gt          # gt, noisy or onnx (ONNX detector on the RGB image)
   pictures: 10
   agent_seed: 0

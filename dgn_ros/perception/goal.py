@@ -6,11 +6,14 @@ stands on instead (a DiningTable under a laptop, a Bed under a teddy bear), whic
 to the wrong kind of object. The rule, shared by the ROS perception node and the in-process
 simulator agents so that both pick the same goal:
 
-1. keep detections whose horizontal extent (mask columns, else the box) contains the central
-   column, and with a mask, at least ``min_pixels`` pixels;
+1. a detection with a mask counts only when the mask has at least ``min_pixels`` pixels and
+   its columns contain the central column; a box-only detection (an ONNX detector) always
+   counts, but one that contains the image centre ranks first (a weak detector often boxes
+   only part of the goal, or boxes it slightly off-centre);
 2. prefer categories the robot's detector can name (``preferred``: the COCO-covered AI2-THOR
    types, which are also the episodes' goal vocabulary);
-3. then the detection whose centroid is horizontally nearest the image centre; then the score.
+3. then the detection nearest the centre (mask: horizontal distance of its centroid to the
+   central column; box: distance of its centre to the image centre); then the score.
 """
 
 from __future__ import annotations
@@ -31,24 +34,22 @@ class GoalCandidate:
     score: float = 1.0
 
 
-def choose_goal(candidates: Sequence[GoalCandidate], width: int,
+def choose_goal(candidates: Sequence[GoalCandidate], width: int, height: int,
                 preferred: Iterable[str] = (), min_pixels: int = 20) -> int | None:
     """Index of the goal among ``candidates`` (see the module docstring), or None."""
     preferred = frozenset(preferred)
-    centre = 0.5 * width
     best, best_key = None, None
     for i, cand in enumerate(candidates):
         if cand.mask is not None:
             cols = np.nonzero(cand.mask)[1]
-            if cols.size < min_pixels:
+            if cols.size < min_pixels or not cols.min() <= width // 2 <= cols.max():
                 continue
-            lo, hi, mid = float(cols.min()), float(cols.max()), float(cols.mean())
+            centred, offset = True, abs(float(cols.mean()) - 0.5 * width)
         else:
-            x0, _, x1, _ = (float(v) for v in cand.box_xyxy)
-            lo, hi, mid = x0, x1, 0.5 * (x0 + x1)
-        if not lo <= width // 2 <= hi:
-            continue
-        key = (cand.category in preferred, -abs(mid - centre), float(cand.score))
+            x0, y0, x1, y1 = (float(v) for v in cand.box_xyxy)
+            centred = x0 <= width / 2 <= x1 and y0 <= height / 2 <= y1
+            offset = float(np.hypot(0.5 * (x0 + x1 - width), 0.5 * (y0 + y1 - height)))
+        key = (centred, cand.category in preferred, -offset, float(cand.score))
         if best_key is None or key > best_key:
             best, best_key = i, key
     return best

@@ -133,14 +133,14 @@ class InstancePerception:
 
         detections = self.detector.detect(rgb)
         kps = self.extractor.extract(rgb) if self.extractor is not None else None
-        w = rgb.shape[1]
+        h, w = rgb.shape[:2]
         mapped = []
         for det in detections:
             category = coco_to_thor(det.label, frozenset(self.categories))
             if category is not None:
                 mapped.append((det, category))
         pick = choose_goal([GoalCandidate(c, d.box_xyxy, d.mask, d.score) for d, c in mapped],
-                           w, preferred=COCO_TO_THOR.values())
+                           w, h, preferred=COCO_TO_THOR.values())
         if kps is None:
             empty = np.zeros((0, 2), np.float32)
             return (None if pick is None else mapped[pick][1]), empty, np.zeros((0, 0),

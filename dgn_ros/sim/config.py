@@ -83,6 +83,12 @@ class EpisodeConfig:
         _at_least(where, "max_steps", self.max_steps, 1)
 
 
+#: keypoint extractors the harness can run (``none``: no F_int, the pre-keypoint behaviour)
+KEYPOINT_BACKENDS = ("orb", "akaze", "xfeat", "none")
+#: perception modes: ground truth, noisy ground truth, an ONNX detector on the RGB image
+PERCEPTION_MODES = ("gt", "noisy", "onnx")
+
+
 @dataclass(frozen=True)
 class PerceptionConfig:
     """Ground-truth perception and its noisy variant."""
@@ -92,9 +98,22 @@ class PerceptionConfig:
     miss_rate: float = 0.0  # probability a visible instance is not reported (noisy mode)
     false_positive_rate: float = 0.0  # expected spurious detections per frame (noisy mode)
     confusion_rate: float = 0.0  # probability a reported label is swapped (noisy mode)
+    #: F_int extractor (Sec. III-A.1) run on every frame and on the goal image: orb, akaze,
+    #: xfeat (dgn_ros/perception/keypoints.py) or none (category-only goals and nodes). Default
+    #: none: on the simulator's 64-px textures neither ORB nor XFeat descriptors survive the
+    #: scale change between the goal image (<= 1 m) and the approach views at the core's Lowe
+    #: ratio 0.8, so goals are never confirmed (dev: DGN SR 13.3 with orb, see results)
+    keypoints: str = "none"
+    max_keypoints: int = 1024  # per image, strongest first
+    #: detector config of the ``onnx`` mode; "" = config/perception.yaml (nanodet)
+    detector_config: str = ""
 
     def validate(self, where: str) -> None:
         _at_least(where, "min_pixels", self.min_pixels, 1)
+        if self.keypoints not in KEYPOINT_BACKENDS:
+            raise SimConfigError(f"{where}.keypoints: must be one of "
+                                 f"{', '.join(KEYPOINT_BACKENDS)}, got {self.keypoints!r}")
+        _in_range(where, "max_keypoints", self.max_keypoints, 1, 100_000)
         _in_range(where, "max_depth_m", self.max_depth_m, 0.1, 100.0)
         _in_range(where, "miss_rate", self.miss_rate, 0.0, 1.0)
         _in_range(where, "false_positive_rate", self.false_positive_rate, 0.0, 20.0)
@@ -105,7 +124,7 @@ class PerceptionConfig:
 class EvaluationConfig:
     workers: int = 1
     agents: tuple[str, ...] = ("oracle", "random")
-    perception: str = "gt"  # gt or noisy
+    perception: str = "gt"  # gt, noisy or onnx (PERCEPTION_MODES)
     pictures: int = 20  # trajectory PNGs written (first N episodes per agent)
     agent_seed: int = 0
 
@@ -113,9 +132,9 @@ class EvaluationConfig:
         _at_least(where, "workers", self.workers, 1)
         _at_least(where, "pictures", self.pictures, 0)
         _at_least(where, "agent_seed", self.agent_seed, 0)
-        if self.perception not in ("gt", "noisy"):
-            raise SimConfigError(f"{where}.perception: must be 'gt' or 'noisy', "
-                                 f"got {self.perception!r}")
+        if self.perception not in PERCEPTION_MODES:
+            raise SimConfigError(f"{where}.perception: must be one of "
+                                 f"{', '.join(PERCEPTION_MODES)}, got {self.perception!r}")
         if not self.agents:
             raise SimConfigError(f"{where}.agents: must name at least one agent")
 

@@ -8,23 +8,24 @@ code the robot runs. Three rows of the paper's Table III:
 - ``dgn-no-ekg``: random prompts instead of P(c_i | c_target) (``navigator.use_ekg: false``);
 - ``dgn-no-ikg``: no memory, the most correlated object in view (``navigator.use_ikg: false``).
 
-The goal category is recognised from the goal image with the same perception the agent uses:
-the detection with the most pixels in the central half of the image.
+The goal is recognised from the goal image with the same perception the agent uses
+(:func:`goal_detection`); its keypoints (F_int, ``perception.keypoints``) let the navigator tell
+the goal instance from other objects of its category, as each observation's keypoints let the
+IKG tell instances apart.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-import numpy as np
 
 from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.decision import GoalDescription
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
 from dgn_ros.core.navigator import Navigator
-from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
+from dgn_ros.core.vocabulary import COCO_TO_THOR
 from dgn_ros.sim.episodes import Episode
-from dgn_ros.sim.perception import to_observations
+from dgn_ros.sim.perception import Detection, keypoints_of, to_observations
 from dgn_ros.sim.simulator import Frame
 
 VARIANTS: dict[str, dict[str, bool]] = {
@@ -43,31 +44,48 @@ def _shared_ekg() -> ExternalKnowledgeGraph:
     return _EKG
 
 
-def goal_category(frame: Frame, perception) -> str | None:
-    """The goal's category, recognised from the goal image.
+def goal_detection(frame: Frame, perception) -> Detection | None:
+    """The goal's detection in the goal image (its category, and its pixels for F_int).
 
-    The goal image is taken facing the goal's centre, so the goal's pixels straddle the
-    image's central column and their centroid lies close to it. The old rule (most pixels in
-    the central half) picked the surface the goal stands on - ``DiningTable`` under a laptop,
-    ``Bed`` under a teddy bear, even ``SideTable`` - because it fills more of the image.
-    Rule: among detections with at least ``_MIN_GOAL_PIXELS`` pixels whose mask crosses the
-    central column, prefer categories the robot's detector can name (the COCO-covered
-    AI2-THOR types of :data:`~dgn_ros.core.vocabulary.COCO_TO_THOR`, also the episodes' goal
-    vocabulary; ground-truth perception reports furniture like ``SideTable`` too), then the
-    one whose mask centroid is horizontally nearest the image centre.
+    The rule is :func:`dgn_ros.perception.goal.choose_goal`, shared with perception_node's
+    ``describe_goal_image``: the object the goal image faces (the goal image is taken facing
+    the goal's centre), COCO-covered categories first - not the largest detection, which is
+    often the surface the goal stands on. None when nothing qualifies: the caller falls back
+    to the episode's category.
     """
-    h, w = frame.instance_ids.shape
-    nameable = set(COCO_TO_THOR.values())
-    best, best_key = None, None
-    for det in perception.detect(frame):
-        cols = np.nonzero(det.mask)[1]
-        if cols.size < _MIN_GOAL_PIXELS or not (cols.min() <= w // 2 <= cols.max()):
-            continue
-        key = (coco_to_thor(det.category, nameable) is not None,
-               -abs(float(cols.mean()) - 0.5 * w))
-        if best_key is None or key > best_key:
-            best, best_key = det.category, key
-    return best
+    from dgn_ros.perception.goal import GoalCandidate, choose_goal
+
+    h, w = frame.rgb.shape[:2]
+    dets = perception.detect(frame)
+    pick = choose_goal([GoalCandidate(d.category, d.bbox, d.mask, d.score) for d in dets], w, h,
+                       preferred=COCO_TO_THOR.values(), min_pixels=_MIN_GOAL_PIXELS)
+    return None if pick is None else dets[pick]
+
+
+def goal_category(frame: Frame, perception) -> str | None:
+    """The goal's category, recognised from the goal image (:func:`goal_detection`)."""
+    det = goal_detection(frame, perception)
+    return det.category if det is not None else None
+
+
+def goal_description(frame: Frame | None, perception, fallback_category: str,
+                     min_keypoints: int = 1) -> GoalDescription:
+    """What the navigator looks for: the goal image's category and F_int (Sec. III-A.1).
+
+    F_int is the keypoints of the goal image inside the goal detection's mask (box in onnx
+    mode), from the perception's extractor. A goal with fewer than ``min_keypoints`` (the
+    decision's ``goal_min_matches``) could never be confirmed by matching, so it is described
+    by its category alone - the category-only behaviour, not a goal that can never be reached.
+    """
+    det = goal_detection(frame, perception) if frame is not None else None
+    category = det.category if det is not None else fallback_category
+    extractor = getattr(perception, "extractor", None)
+    if det is None or extractor is None:
+        return GoalDescription(category)
+    kps = keypoints_of(frame, det, extractor)
+    if len(kps) < min_keypoints:
+        return GoalDescription(category)
+    return GoalDescription(category, kps.points, kps.descriptors)
 
 
 _MIN_GOAL_PIXELS = 20
@@ -86,12 +104,16 @@ class DGNAgent:
 
     def reset(self, episode: Episode, goal_frame: Frame | None) -> None:
         self.navigator.reset()
-        category = goal_category(goal_frame, self.perception) if goal_frame is not None else None
-        self.navigator.set_goal(GoalDescription(category or episode.target_category))
+        self.goal = goal_description(goal_frame, self.perception, episode.target_category,
+                                     self.navigator.cfg.decision.goal_min_matches)
+        self.navigator.set_goal(self.goal)
+        self.goal_category = self.navigator.goal.category  # recorded with the result
 
     def act(self, frame: Frame | None) -> str:
         assert frame is not None
-        obs = to_observations(frame, self.perception.detect(frame))
+        obs = to_observations(frame, self.perception.detect(frame),
+                              getattr(self.perception, "extractor", None),
+                              self.perception.config.max_depth_m)
         return self.navigator.step(obs, frame.depth_m, frame.K, frame.T_map_camera,
                                    frame.robot_pose, frame.stamp)
 

@@ -21,7 +21,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from dgn_ros.sim.config import SimConfigError, load_config, with_overrides
+from dgn_ros.sim.config import (KEYPOINT_BACKENDS, PERCEPTION_MODES, SimConfigError,
+                                load_config, with_overrides)
 from dgn_ros.sim.episodes import EpisodeError, load_episodes, save_episodes, write_json_atomic
 from dgn_ros.sim.evaluation import (HouseJob, HouseOutcome, houses_in_file, markdown_table,
                                     run_house, summarise, write_text_atomic)
@@ -35,13 +36,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--houses", default=str(data_dir() / "houses" / "dev.jsonl.gz"),
                    help="ProcTHOR houses, JSONL(.gz) (default: shared dev set)")
     p.add_argument("--episodes", type=int, default=None,
-                   help="total episodes to draw (default: episodes_per_house × houses)")
+                   help="total episodes to draw (default: episodes_per_house × houses); "
+                        "with --episodes-file: run the file's first N")
     p.add_argument("--episodes-file", default=None, help="run these saved episodes instead")
     p.add_argument("--episodes-per-house", type=int, default=None)
     p.add_argument("--max-houses", type=int, default=None, help="use at most this many houses")
     p.add_argument("--agents", default=None, help="comma list, e.g. dgn,dgn-no-ekg,random,oracle")
     p.add_argument("--workers", type=int, default=None)
-    p.add_argument("--perception", choices=("gt", "noisy"), default=None)
+    p.add_argument("--perception", choices=PERCEPTION_MODES, default=None,
+                   help="gt (ground-truth masks), noisy, or onnx (detector on the RGB image)")
+    p.add_argument("--keypoints", choices=KEYPOINT_BACKENDS, default=None,
+                   help="F_int extractor for observations and the goal (none: category only)")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--config", default=None, help="YAML config (default config/sim.yaml)")
     p.add_argument("--out", default="out/eval", help="output folder")
@@ -54,6 +59,8 @@ def _jobs(args, config) -> tuple[list[HouseJob], dict]:
     agents = list(config.evaluation.agents)
     if args.episodes_file:
         header, episodes = load_episodes(args.episodes_file)
+        if args.episodes is not None:  # the first N of the file (same episodes, fewer)
+            episodes = episodes[:args.episodes]
         by_house: dict[int, list] = {}
         for ep in episodes:
             by_house.setdefault(ep.house_index, []).append(ep)
@@ -80,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
         config = load_config(args.config)
         if args.seed is not None:
             config = with_overrides(config, "episodes", seed=args.seed)
+        if args.keypoints is not None:
+            config = with_overrides(config, "perception", keypoints=args.keypoints)
         if args.episodes_per_house is not None:
             config = with_overrides(config, "episodes", episodes_per_house=args.episodes_per_house)
         overrides = {k: v for k, v in (("workers", args.workers), ("perception", args.perception),

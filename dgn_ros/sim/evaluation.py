@@ -12,7 +12,6 @@ house's episodes), so results do not depend on the number of workers.
 from __future__ import annotations
 
 import math
-import os
 import time
 import traceback
 from dataclasses import asdict, dataclass, field
@@ -59,6 +58,9 @@ class EpisodeResult:
     trajectory: list[list[float]] = field(default_factory=list)  # x, y, yaw after each action
     actions: list[str] = field(default_factory=list)
     error: str = ""
+    #: the category the agent searched for, as it recognised it from the goal image ("" for
+    #: blind agents); differs from target_category when goal recognition failed
+    goal_category: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -103,7 +105,8 @@ def run_episode(sim: HouseSimulator, episode: Episode, agent: Any, agent_name: s
         shortest_path_length=episode.shortest_path_length, called_done=called_done,
         final_distance=float(dist), decision_ms_mean=float(ms.mean()),
         decision_ms_p95=float(np.percentile(ms, 95)), collisions=collisions,
-        trajectory=trajectory, actions=actions)
+        trajectory=trajectory, actions=actions,
+        goal_category=str(getattr(agent, "goal_category", "") or ""))
 
 
 @dataclass

@@ -10,24 +10,32 @@ to the core's :class:`InstanceObservation` (map-frame centre from depth).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from dgn_ros.core.observation import InstanceObservation
-from dgn_ros.sim.config import PerceptionConfig
+from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
+from dgn_ros.perception.backprojection import (CameraIntrinsics, backproject as backproject_pixel,
+                                               depth_to_metres, robust_depth, to_map)
+from dgn_ros.perception.keypoints import KeypointExtractor, Keypoints, make_keypoint_extractor
+from dgn_ros.sim.config import PerceptionConfig, SimConfigError
 from dgn_ros.sim.simulator import Frame, InstanceInfo
 
 
 @dataclass
 class Detection:
     category: str
-    mask: np.ndarray  # (H, W) bool
+    mask: np.ndarray | None  # (H, W) bool; None for a box-only detection (onnx mode)
     bbox: tuple[float, float, float, float]  # x_min, y_min, x_max, y_max (pixels)
     score: float = 1.0
     instance_hint: int = -1  # ground-truth instance id; -1 for a false positive
 
     @property
     def pixels(self) -> int:
+        if self.mask is None:
+            x0, y0, x1, y1 = self.bbox
+            return int(max(x1 - x0, 0) * max(y1 - y0, 0))
         return int(np.count_nonzero(self.mask))
 
 
@@ -42,6 +50,9 @@ class GroundTruthPerception:
     def __init__(self, instances: dict[int, InstanceInfo], config: PerceptionConfig | None = None):
         self.instances = instances
         self.config = config or PerceptionConfig()
+        #: F_int extractor (None: observations and the goal carry no keypoints)
+        self.extractor: KeypointExtractor | None = keypoint_extractor(self.config.keypoints,
+                                                                      self.config.max_keypoints)
 
     def detect(self, frame: Frame) -> list[Detection]:
         ids = frame.instance_ids
@@ -108,24 +119,109 @@ def backproject(frame: Frame, mask: np.ndarray) -> np.ndarray:
     return pts_cam @ T[:3, :3].T + T[:3, 3]
 
 
-def to_observations(frame: Frame, detections: list[Detection]) -> list[InstanceObservation]:
-    """Lift detections to :class:`InstanceObservation` (centre = median of back-projected
-    pixels). Keypoints/descriptors are left empty for the core's feature extractor to fill."""
+def observation_position(frame: Frame, det: Detection, max_depth_m: float = 10.0
+                         ) -> np.ndarray | None:
+    """Map-frame centre of a detection, or None without valid depth.
+
+    With a mask: the median of its back-projected pixels. Box only (onnx mode): the perception
+    module's rule (median valid depth of the box's central half, back-projected at the box
+    centre), as the robot's perception node computes it.
+    """
+    if det.mask is not None:
+        pts = backproject(frame, det.mask)
+        return np.median(pts, axis=0) if len(pts) else None
+    depth = depth_to_metres(frame.depth_m, "32FC1", min_m=0.05, max_m=max_depth_m)
+    z = robust_depth(depth, det.bbox)
+    if z is None:
+        return None
+    h, w = frame.depth_m.shape
+    intr = CameraIntrinsics.from_k(np.asarray(frame.K).ravel().tolist(), w, h)
+    u, v = (det.bbox[0] + det.bbox[2]) / 2.0, (det.bbox[1] + det.bbox[3]) / 2.0
+    return to_map(backproject_pixel(u, v, z, intr), frame.T_map_camera)
+
+
+def to_observations(frame: Frame, detections: list[Detection],
+                    extractor: KeypointExtractor | None = None,
+                    max_depth_m: float = 10.0) -> list[InstanceObservation]:
+    """Lift detections to :class:`InstanceObservation` (centre from depth, see
+    :func:`observation_position`). With an extractor, each observation's F_int is the frame's
+    keypoints inside its box and mask (extracted once per frame); without, they stay empty."""
+    kps = extractor.extract(frame.rgb) if extractor is not None and detections else None
     out = []
     for det in detections:
-        pts = backproject(frame, det.mask)
-        if len(pts) == 0:
+        position = observation_position(frame, det, max_depth_m)
+        if position is None:
             continue
-        out.append(InstanceObservation(category=det.category, score=det.score, bbox=det.bbox,
-                                       position=np.median(pts, axis=0), stamp=frame.stamp,
-                                       instance_hint=det.instance_hint))
+        ob = InstanceObservation(category=det.category, score=det.score, bbox=det.bbox,
+                                 position=position, stamp=frame.stamp,
+                                 instance_hint=det.instance_hint)
+        if kps is not None:
+            inside = kps.inside(det.bbox, det.mask)
+            ob.keypoints, ob.descriptors = inside.points, inside.descriptors
+        out.append(ob)
     return out
 
 
+def keypoints_of(frame: Frame, det: Detection, extractor: KeypointExtractor) -> Keypoints:
+    """F_int of one detection of one frame (the goal image's target)."""
+    return extractor.extract(frame.rgb).inside(det.bbox, det.mask)
+
+
+@lru_cache(maxsize=4)
+def keypoint_extractor(backend: str, max_keypoints: int) -> KeypointExtractor | None:
+    """The extractor named in ``perception.keypoints``, one per process (model loads once);
+    None for ``none``. One onnxruntime thread: the harness parallelises by worker process."""
+    if backend == "none":
+        return None
+    return make_keypoint_extractor(backend, None, max_keypoints, threads=1)
+
+
+@lru_cache(maxsize=2)
+def _onnx_detector(detector_config: str):
+    from dgn_ros.perception.config import load_perception_config
+    from dgn_ros.perception.detectors import make_detector
+
+    cfg = load_perception_config(detector_config or None, overrides={"threads": 1})
+    d = cfg.detector
+    if d.backend == "ground_truth":
+        raise SimConfigError(f"{detector_config or 'perception.yaml'}: detector.backend: the onnx "
+                         "perception mode needs an ONNX detector, not ground_truth")
+    return make_detector(d.backend, d.model, d.class_names, d.input_size, d.score_threshold,
+                         d.iou_threshold, d.max_detections, 1, d.letterbox)
+
+
+class OnnxPerception:
+    """An ONNX detector on the RGB image: what the robot sees, no ground truth used.
+
+    Labels are mapped to AI2-THOR types with :func:`coco_to_thor` (unmapped labels dropped);
+    detections are boxes without masks, ``instance_hint`` -1; instances farther than
+    ``max_depth_m`` (box depth) are dropped like in the ground-truth mode.
+    """
+
+    def __init__(self, config: PerceptionConfig | None = None):
+        self.config = config or PerceptionConfig()
+        self.detector = _onnx_detector(self.config.detector_config)
+        self.extractor = keypoint_extractor(self.config.keypoints, self.config.max_keypoints)
+        self._thor = frozenset(COCO_TO_THOR.values())
+
+    def detect(self, frame: Frame) -> list[Detection]:
+        out = []
+        for det in self.detector.detect(frame.rgb):
+            category = coco_to_thor(det.label, self._thor)
+            if category is None:
+                continue
+            x0, y0, x1, y1 = (float(v) for v in det.box_xyxy)
+            out.append(Detection(category, None, (x0, y0, x1, y1), float(det.score), -1))
+        return out
+
+
 def make_perception(mode: str, instances: dict[int, InstanceInfo], config: PerceptionConfig,
-                    seed: int = 0) -> GroundTruthPerception:
+                    seed: int = 0) -> GroundTruthPerception | OnnxPerception:
+    """The perception of ``evaluation.perception``: ``gt``, ``noisy`` or ``onnx``."""
     if mode == "gt":
         return GroundTruthPerception(instances, config)
     if mode == "noisy":
         return NoisyPerception(instances, config, seed)
-    raise ValueError(f"perception mode {mode!r}: expected 'gt' or 'noisy'")
+    if mode == "onnx":
+        return OnnxPerception(config)
+    raise ValueError(f"perception mode {mode!r}: expected 'gt', 'noisy' or 'onnx'")
