@@ -93,7 +93,7 @@ def test_dry_run_prints_commands(tmp_path, ros_env):
                           "bag:=/data/run1", "--dry-run"], env=ros_env, capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    assert re.search(r"^bag_player: \S+/dgn-bag-play /data/run1 --loop --clock --rate 1.0",
+    assert re.search(r"^bag_player: \S+/dgn-bag-play /data/run1 --clock --rate 1.0$",
                      out.stdout, re.M)
     assert re.search(r"^ekg_node: \S+/ekg_node --ros-args -r __node:=ekg_node "
                      r"--params-file \S+/config/ekg_node.yaml  \[respawn\]$", out.stdout, re.M)
@@ -201,7 +201,10 @@ def test_launch_ros_translation_matches_command():
     assert kwargs["respawn"] is True and kwargs["respawn_delay"] == 1.0
     assert kwargs["parameters"] == [str(REPO / "config" / "ekg_node.yaml")]
     player = next(n for n in graph.nodes if n.name == "bag_player")
-    assert player.launch_ros_kwargs()["arguments"][:2] == ["/data/b", "--loop"]
+    assert player.launch_ros_kwargs()["arguments"][:2] == ["/data/b", "--clock"]
+    perception = next(n for n in graph.nodes if n.name == "perception_node")
+    assert {"detector_backend": "nanodet", "reliability": "reliable"} in \
+        perception.launch_ros_kwargs()["parameters"]
 
 
 def test_node_itself_rejects_wrong_type(tmp_path, ros_env):
