@@ -2,6 +2,7 @@
 /**/perception_node:
   ros__parameters:
     config_file: ""                 # empty: config/perception.yaml
+    ekg_file: ""                    # empty: config/ekg.json (observation vocabulary, F_ext)
     detector_backend: ""            # "" (config's) | nanodet | yolov5 | yolov8 | ground_truth
     detector_model: ""
     keypoint_backend: ""            # "" (config's) | xfeat | orb | akaze | superpoint

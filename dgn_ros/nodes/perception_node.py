@@ -44,6 +44,8 @@ from dgn_ros.nodes.sim_node import COLOR_TOPIC, DEPTH_TOPIC, INFO_TOPIC
 
 PARAMETERS = [
     ParameterSpec("config_file", "", "perception config YAML; empty: config/perception.yaml"),
+    ParameterSpec("ekg_file", "", "EKG whose categories are the observation vocabulary and the "
+                  "F_ext columns (as in ikg_node and decision_node); empty: config/ekg.json"),
     ParameterSpec("detector_backend", "", "overrides detector.backend of the config; empty: "
                   "the config's", choices=("", "nanodet", "yolov5", "yolov8", "ground_truth")),
     ParameterSpec("detector_model", "", "overrides detector.model (ONNX path); empty: config's"),
@@ -157,8 +159,12 @@ class PerceptionNode(Node):
             overrides["keypoints.backend"] = p["keypoint_backend"]
         self.config = load_perception_config(p["config_file"] or None, overrides)
         self.ground_truth = self.config.detector.backend == "ground_truth"
+        from dgn_ros.core.ekg import ExternalKnowledgeGraph
+
+        vocabulary = ExternalKnowledgeGraph.load(p["ekg_file"] or None).categories
         self.perception = InstancePerception.from_config(
-            self.config, CameraIntrinsics.from_fov(640, 480, 90.0), id_to_category={})
+            self.config, CameraIntrinsics.from_fov(640, 480, 90.0), vocabulary,
+            id_to_category={})
         self.T_base_camera = base_to_optical(p["camera_height_m"], p["camera_pitch_deg"],
                                              p["camera_forward_m"])
         size = p["sync_buffer_size"]

@@ -37,8 +37,9 @@ class DetectorConfig:
     max_detections: int = field(default=100, metadata=_range(1, 10000))
     #: Keep the aspect ratio (pad) instead of stretching; None: the backend's default.
     letterbox: bool | None = None
-    #: Ground-truth backend: fewest pixels for an instance to count as seen.
-    min_mask_pixels: int = field(default=50, metadata=_range(1, 10_000_000))
+    #: ground_truth backend: an instance needs this many visible pixels (= config/sim.yaml
+    #: perception.min_pixels, so that the nodes and the in-process harness see the same)
+    min_mask_pixels: int = field(default=30, metadata=_range(1, 10_000_000))
 
 
 @dataclass
