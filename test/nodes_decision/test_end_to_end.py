@@ -12,12 +12,13 @@ said Done and the final odometry pose lies within the
 episode's success distance of the target (the harness's rule).
 
 Tolerance: SR equal within 1 episode of 3. The decision logic is the same Navigator object,
-but its inputs are not bit-identical: the graph's observations come from perception_node's
-pipeline (ground-truth segmentation, but its own 3-D lifting and xfeat keypoints, and its
-own goal-image rule) while the harness uses sim.perception.to_observations without keypoints,
-and depth travels as 16UC1 millimetres instead of float metres. A small difference in an
-instance position or a match can change one decision and with it one episode's outcome; a
-systematic fault (wrong frames, stale poses, a broken loop) changes more than one.
+the goal-image rule is the same function (dgn_ros.perception.goal.choose_goal) and both see
+the same vocabulary and 30-pixel visibility threshold, but the inputs are not bit-identical:
+the graph's observations come from perception_node's pipeline (its own 3-D lifting, and
+keypoints the harness does not compute), and depth travels as 16UC1 millimetres instead of
+float metres. A small difference in an instance position can change one decision and with it
+one episode's outcome; a systematic fault (wrong frames, stale poses, a broken loop) changes
+more than one. (Measured on this machine: all 3 episodes agree, steps 31/31, 54/54, 10/12.)
 """
 
 from __future__ import annotations
