@@ -29,11 +29,11 @@ same stamp; the first frame of a goal is the newest depth frame received), ``nav
 -> action, publish ``dgn/action`` (DiscreteAction, increasing
 ``sequence``), and - with ``wait_for_step_done`` (the simulator) - wait for ``sim/step_done``
 to report that sequence. On a real robot (``wait_for_step_done: false``) the base/planner
-executes the action and the next newer frame is used. A frame that perception_node skipped
-(it publishes no array for, e.g., a depth image without valid pixels - the simulator's first
-frame after a reset is one) is decided on after ``observation_wait_s`` with no detections and
-the camera pose from odometry + the extrinsics parameters, so the lock-step loop never stalls
-(the harness decides on such a frame with no detections too). Feedback once per step; cancel gives
+executes the action and the next newer frame is used. perception_node answers a frame
+without valid depth with an empty observation array; a frame it dropped altogether (a fault:
+wrong encoding, missing camera_info, stale pose) is decided on after ``observation_wait_s``
+with no detections and the camera pose from odometry + the extrinsics parameters, so the
+lock-step loop never stalls (the harness decides on such a frame with no detections too). Feedback once per step; cancel gives
 success=false, message "canceled"; the loop stops at "Done" or the step budget (goal.max_steps,
 else parameter ``max_steps``).
 
