@@ -18,8 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
-
+from dgn_ros.core.yaml_io import read_yaml_mapping
 from dgn_ros.paths import config_dir
 
 DEFAULT_CONFIG_NAME = "dgn.yaml"
@@ -202,18 +201,7 @@ def load_config(path: str | os.PathLike | None = None,
     """
     path = Path(path) if path is not None else default_config_path()
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{source}: cannot read config file ({exc.strerror})") from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML ({exc})") from exc
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: top level must be a mapping, got {type(data).__name__}")
+    data = read_yaml_mapping(path, ConfigError, "config file")
     merged = _deep_merge(data, _nest(overrides or {}, source="overrides"))
     return config_from_dict(merged, source=source)
 

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
+from dgn_ros.core.yaml_io import read_yaml_mapping
+
 
 _TYPE_NAMES = {bool: "bool", int: "integer", float: "double", str: "string",
                "bool_array": "bool array", "integer_array": "integer array",
@@ -101,14 +102,7 @@ def parameters_in_file(path: str | Path, node_name: str, namespace: str = "") ->
     (rcl's rules); later matching sections override earlier ones.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ParameterFileError(f"{path}: parameter file does not exist")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ParameterFileError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(data, dict):
-        raise ParameterFileError(f"{path}: top level must map node names to ros__parameters")
+    data = read_yaml_mapping(path, ParameterFileError, "parameter file", empty_ok=False)
     fqn = "/".join(p for p in (namespace.strip("/"), node_name) if p)
     fqn = "/" + fqn
     merged: dict[str, Any] = {}

@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 
 from dgn_ros.core.config import ConfigError, _build, _deep_merge, _nest, _range
+from dgn_ros.core.yaml_io import read_yaml_mapping
 from dgn_ros.paths import config_dir
 
 DEFAULT_CONFIG_NAME = "perception.yaml"
@@ -90,15 +90,7 @@ def load_perception_config(path: str | os.PathLike | None = None,
     """Load and validate ``perception.yaml`` (default: the shipped one), then apply overrides."""
     path = Path(path) if path is not None else config_dir() / DEFAULT_CONFIG_NAME
     source = str(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{source}: cannot read config file ({exc.strerror})") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML ({exc})") from exc
-    data = data or {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: top level must be a mapping")
+    data = read_yaml_mapping(path, ConfigError, "config file")
     data = _deep_merge(data, _nest(overrides or {}, source="overrides"))
     cfg = _build(PerceptionConfig, data, prefix="", source=source)
     if cfg.depth.max_m <= cfg.depth.min_m:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
+from dgn_ros.core.yaml_io import read_yaml_mapping
 
 
 class SimConfigError(ValueError):
@@ -225,12 +225,7 @@ def load_config(path: str | os.PathLike | None = None) -> SimSuiteConfig:
 
         path = config_dir() / "sim.yaml"
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SimConfigError(f"{path}: config file not found") from None
-    except yaml.YAMLError as exc:
-        raise SimConfigError(f"{path}: not valid YAML: {exc}") from None
+    data = read_yaml_mapping(path, SimConfigError, "config file")
     return config_from_dict(data, where=path.name)
 
 

@@ -24,6 +24,7 @@ from typing import Any
 
 import yaml
 
+from dgn_ros.core.yaml_io import read_yaml_mapping
 from dgn_ros.paths import REPO_ROOT
 from dgn_ros.tools.cli import ToolError
 
@@ -106,14 +107,7 @@ def load_graph(path: str | os.PathLike, overrides: dict[str, str] | None = None)
     """Read, resolve and validate a graph file. Raises GraphError naming file and node."""
     path = Path(path)
     where = str(path)
-    if not path.is_file():
-        raise GraphError(f"{where}: graph file does not exist")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise GraphError(f"{where}: not valid YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(data, dict):
-        raise GraphError(f"{where}: top level must be a mapping")
+    data = read_yaml_mapping(path, GraphError, "graph file", empty_ok=False)
     _unknown(data, _GRAPH_KEYS, where)
     if data.get("dgn_graph") != GRAPH_FORMAT:
         raise GraphError(f"{where}: 'dgn_graph: {GRAPH_FORMAT}' (the format version) is missing "

@@ -42,3 +42,23 @@ def test_damaged_yaml(tmp_path):
     p.write_text("ikg: [unclosed\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_config(p)
+
+
+def test_yaml_mapping_reader_errors(tmp_path):
+    from dgn_ros.core.yaml_io import read_yaml_mapping
+
+    class E(ValueError):
+        pass
+
+    with pytest.raises(E, match="a.yaml: thing file does not exist"):
+        read_yaml_mapping(tmp_path / "a.yaml", E, "thing file")
+    (tmp_path / "b.yaml").write_text("- 1\n- 2\n")
+    with pytest.raises(E, match="top level of the thing file must be a mapping, got list"):
+        read_yaml_mapping(tmp_path / "b.yaml", E, "thing file")
+    (tmp_path / "c.yaml").write_text("")
+    assert read_yaml_mapping(tmp_path / "c.yaml", E, "thing file") == {}
+    with pytest.raises(E, match="must be a mapping, got NoneType"):
+        read_yaml_mapping(tmp_path / "c.yaml", E, "thing file", empty_ok=False)
+    (tmp_path / "d.yaml").write_text("a: [1\n")
+    with pytest.raises(E, match="d.yaml: not valid YAML"):
+        read_yaml_mapping(tmp_path / "d.yaml", E, "thing file")

@@ -33,5 +33,5 @@ def test_overrides_are_validated():
 
 
 def test_missing_file(tmp_path):
-    with pytest.raises(SimConfigError, match="not found"):
+    with pytest.raises(SimConfigError, match="x.yaml: config file does not exist"):
         load_config(tmp_path / "x.yaml")
