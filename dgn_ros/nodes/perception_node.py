@@ -38,7 +38,7 @@ from dgn_ros.nodes.diagnostics import NodeDiagnostics
 from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
 from dgn_ros.nodes.ros_conversions import (FrameError, base_to_optical, color_to_rgb,
                                            depth_to_metres, image_to_array, intrinsics_matrix,
-                                           pose_matrix, stamp_to_ns)
+                                           pose_matrix, pose_to_msg, stamp_to_ns)
 from dgn_ros.nodes.runner import run_node
 from dgn_ros.nodes.sim_node import COLOR_TOPIC, DEPTH_TOPIC, INFO_TOPIC
 
@@ -105,24 +105,6 @@ class StampBuffer:
         for s in [s for s in self.items if s <= stamp_ns]:
             del self.items[s]
             self.arrival.pop(s, None)
-
-
-def pose_to_msg(T: np.ndarray):
-    """geometry_msgs/Pose from a 4x4 transform."""
-    from geometry_msgs.msg import Pose
-
-    R = T[:3, :3]
-    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0,
-                      R[2, 1] - R[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0,
-                      R[0, 2] - R[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0,
-                      R[1, 0] - R[0, 1])
-    pose = Pose()
-    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in T[:3, 3])
-    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = x, y, z, w
-    return pose
 
 
 class _FixedSegmentation:

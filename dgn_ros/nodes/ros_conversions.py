@@ -151,6 +151,24 @@ def pose_matrix(position, orientation) -> np.ndarray:
         raise FrameError(f"pose: {exc}") from None
 
 
+def pose_to_msg(T: np.ndarray):
+    """geometry_msgs/Pose from a 4x4 transform (the inverse of :func:`pose_matrix`)."""
+    from geometry_msgs.msg import Pose
+
+    R = T[:3, :3]
+    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0,
+                      R[2, 1] - R[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0,
+                      R[0, 2] - R[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0,
+                      R[1, 0] - R[0, 1])
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in T[:3, 3])
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = x, y, z, w
+    return pose
+
+
 def base_to_optical(camera_height_m: float, pitch_deg: float = 0.0,
                     forward_m: float = 0.0) -> np.ndarray:
     """T_base_camera for a forward-looking camera (REP 103 optical frame: z fwd, x right, y down).

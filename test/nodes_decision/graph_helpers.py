@@ -11,7 +11,7 @@ import numpy as np
 
 from dgn_ros.core.actions import apply_action
 from dgn_ros.nodes.ros_conversions import (array_to_image, base_to_optical, camera_info_from_k,
-                                          ns_to_stamp, quaternion_from_yaw)
+                                          ns_to_stamp, pose_to_msg, quaternion_from_yaw)
 
 W, H = 64, 48
 K = np.array([[32.0, 0, 32.0], [0, 32.0, 24.0], [0, 0, 1]])
@@ -31,17 +31,6 @@ def wait_until(cond, timeout: float = 30.0, what: str = "condition"):
         time.sleep(0.02)
 
 
-def quaternion_from_matrix(R: np.ndarray):
-    from geometry_msgs.msg import Quaternion
-
-    w = math.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = math.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2
-    y = math.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2
-    z = math.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2
-    x = math.copysign(x, R[2, 1] - R[1, 2])
-    y = math.copysign(y, R[0, 2] - R[2, 0])
-    z = math.copysign(z, R[1, 0] - R[0, 1])
-    return Quaternion(x=x, y=y, z=z, w=w)
 
 
 def camera_matrix(pose) -> np.ndarray:
@@ -105,9 +94,7 @@ class FakeSim:
         arr.header.stamp, arr.header.frame_id = stamp, "map"
         arr.robot_pose = odom.pose.pose
         T = camera_matrix(self.pose)
-        arr.camera_pose.position.x, arr.camera_pose.position.y, arr.camera_pose.position.z = \
-            (float(v) for v in T[:3, 3])
-        arr.camera_pose.orientation = quaternion_from_matrix(T[:3, :3])
+        arr.camera_pose = pose_to_msg(T)
         for i, (cat, ox, oy) in enumerate(self.objects):
             o = InstanceObservation(category=cat, score=1.0, bbox=[10.0, 10.0, 30.0, 30.0],
                                     instance_hint=i)

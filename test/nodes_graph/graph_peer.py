@@ -113,8 +113,8 @@ def publish_depth(peer: Peer, msg, depth_m: float, count: int) -> None:
     import numpy as np
     from sensor_msgs.msg import CameraInfo, Image
 
-    from dgn_ros.nodes.ros_conversions import array_to_image, base_to_optical, \
-        camera_info_from_k
+    from dgn_ros.nodes.ros_conversions import (array_to_image, base_to_optical,
+                                               camera_info_from_k, pose_to_msg)
 
     if not hasattr(peer, "depth_pub"):
         peer.depth_pub = peer.create_publisher(
@@ -123,11 +123,7 @@ def publish_depth(peer: Peer, msg, depth_m: float, count: int) -> None:
         peer.spin_until(lambda: peer.depth_pub.get_subscription_count() > 0
                         and peer.info_pub.get_subscription_count() > 0,
                         "depth and camera_info subscribers")
-    T = base_to_optical(0.9)
-    q = _quaternion(T[:3, :3])
-    msg.camera_pose.position.z = 0.9
-    (msg.camera_pose.orientation.x, msg.camera_pose.orientation.y,
-     msg.camera_pose.orientation.z, msg.camera_pose.orientation.w) = q
+    msg.camera_pose = pose_to_msg(base_to_optical(0.9))
     k = np.array([[128.0, 0, 127.5], [0, 128.0, 95.5], [0, 0, 1]])   # 90 deg, dense enough
     peer.info_pub.publish(camera_info_from_k(k, 256, 192, msg.header.stamp))
     peer.depth_pub.publish(array_to_image(np.full((192, 256), depth_m, np.float32), "32FC1",
@@ -138,17 +134,6 @@ def publish_depth(peer: Peer, msg, depth_m: float, count: int) -> None:
         diagnostics_value(peer, "ikg_node", "camera_info", count)
 
 
-def _quaternion(R) -> tuple[float, float, float, float]:
-    import math
-
-    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0,
-                      R[2, 1] - R[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0,
-                      R[0, 2] - R[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0,
-                      R[1, 0] - R[0, 1])
-    return x, y, z, w
 
 
 def markers(peer: Peer) -> dict:
