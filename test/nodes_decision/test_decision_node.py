@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from graph_helpers import FakeSim, wait_future, wait_until
-from ros_procs import tool
+from ros_procs import record_action_feedback, tool
 
 
 def start_decision(procs, ros_env, *params):
@@ -41,13 +41,13 @@ def test_goal_runs_lock_step_with_feedback_and_result(procs, ros_env, client_nod
     wait_until(sim.connected, 20, "decision node subscribed")
     sim.publish_frame()
     client, Action = action_client(client_node)
-    feedback = []
-    sent = client.send_goal_async(Action.Goal(goal_image=goal_image_msg(), max_steps=40),
-                                  feedback_callback=lambda m: feedback.append(m.feedback))
+    feedback = record_action_feedback(client_node, Action, "navigate_to_image")
+    sent = client.send_goal_async(Action.Goal(goal_image=goal_image_msg(), max_steps=40))
     handle = wait_future(sent, 20)
     assert handle.accepted
     result = wait_future(handle.get_result_async(), 90).result
-    # feedback travels on its own topic: the last one ("done") may come after the result
+    # feedback travels on its own topic: the last one ("done") may come after the result,
+    # which is why the test records the feedback topic itself
     wait_until(lambda: feedback and feedback[-1].state == "done", 10, "the final feedback")
     dec.wait_for(r"using goal_category 'Television'", timeout=5)
     moves = [a for a, _ in sim.actions if a != "Done"]

@@ -4,6 +4,8 @@ every field crossed the process boundary in both directions."""
 
 from __future__ import annotations
 
+import time
+
 import rclpy
 from rclpy.action import ActionServer
 from rclpy.node import Node
@@ -64,6 +66,13 @@ class InterfaceServer(Node):
         from dgn_interfaces.action import NavigateToImage
 
         goal = handle.request
+        # Feedback is a volatile topic: wait until both feedback subscriptions of the client
+        # process (its ActionClient's and the test's recorder) are discovered, or the first
+        # messages can go out before they are matched.
+        deadline = time.monotonic() + 10.0
+        while (self.count_subscribers("navigate_to_image/_action/feedback") < 2
+               and time.monotonic() < deadline):
+            time.sleep(0.02)
         for step in range(1, 4):
             fb = NavigateToImage.Feedback(step=step, state="exploring",
                                           current_subtarget_id=10 + step,

@@ -139,3 +139,28 @@ def tool(name: str) -> str:
     path = BIN / name
     assert path.exists(), f"{path} missing: run make setup"
     return str(path)
+
+
+def record_action_feedback(node, action_type, action_name: str, timeout: float = 20.0) -> list:
+    """Subscribe to an action's feedback topic directly, wait until the running action
+    server's feedback publisher is matched, and return the list the subscription fills.
+
+    rclpy's ActionClient forgets a goal's feedback callback once the result response has
+    arrived, and the result (a service) and the feedback (a topic) travel separately, so the
+    last feedback messages can reach the client after the result and be dropped. A test that
+    checks every feedback message subscribes to the topic itself, with the action's QoS.
+    """
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    received: list = []
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+    sub = node.create_subscription(action_type.Impl.FeedbackMessage,
+                                   f"{action_name}/_action/feedback",
+                                   lambda msg: received.append(msg.feedback), qos)
+    deadline = time.monotonic() + timeout
+    while sub.get_publisher_count() == 0:
+        assert time.monotonic() < deadline, f"no {action_name} feedback publisher within {timeout} s"
+        time.sleep(0.02)
+    return received

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from ros_procs import tool
+from ros_procs import record_action_feedback, tool
 
 HERE = Path(__file__).parent
 
@@ -101,14 +101,14 @@ def test_services_and_action(ros_env, procs, client_node):
     res = _call(node, client, LoadEpisode.Request(episodes_file="e.json", episode_index=99))
     assert not res.success and "e.json" in res.message
 
+    feedback = record_action_feedback(node, NavigateToImage, "navigate_to_image")
     action = ActionClient(node, NavigateToImage, "navigate_to_image")
     assert action.wait_for_server(timeout_sec=20)
-    feedback = []
     goal = NavigateToImage.Goal(max_steps=500, has_camera_info=True)
     goal.goal_image.encoding, goal.goal_image.width = "bgr8", 33
     executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
-    send = action.send_goal_async(goal, feedback_callback=lambda m: feedback.append(m.feedback))
+    send = action.send_goal_async(goal)
     executor.spin_until_future_complete(send, timeout_sec=20)
     handle = send.result()
     assert handle.accepted
