@@ -1,6 +1,6 @@
 """Per-step latency of the whole graph through DDS, and memory per node. Prints, asserts nothing.
 
-    taskset -c 0,1 python benchmarks/bench_graph.py [--detectors ground_truth,nanodet]
+    taskset -c 0,1 python benchmarks/bench_graph.py [--detectors ground_truth,nanodet,nanodet+xfeat]
         [--width 320 --height 240] [--episodes 3] [--max-steps 60]
 
 For each perception backend: start ``launch_scripts/sim.yaml`` (separate processes, loopback
@@ -57,8 +57,8 @@ def wait_future(future, timeout: float):
     return future.result()
 
 
-def run_graph(detector: str, episodes_file: Path, episodes, sim_params: Path, domain: int,
-              max_steps: int) -> tuple[list[float], dict[str, float], list[bool]]:
+def run_graph(detector: str, keypoints: str, episodes_file: Path, episodes, sim_params: Path,
+              domain: int, max_steps: int) -> tuple[list[float], dict[str, float], list[bool]]:
     import subprocess
 
     import rclpy
@@ -77,7 +77,8 @@ def run_graph(detector: str, episodes_file: Path, episodes, sim_params: Path, do
     env = ros_environment(domain_id=domain, localhost_only=True)
     tmp = Path(tempfile.mkdtemp(prefix="bench_graph_"))
     proc = subprocess.Popen([str(BIN / "dgn-launch"), str(REPO / "launch_scripts" / "sim.yaml"),
-                             f"detector:={detector}", f"sim_params:={sim_params}",
+                             f"detector:={detector}", f"keypoints:={keypoints}",
+                             f"sim_params:={sim_params}",
                              f"ikg_save_file:={tmp / 'ikg.json'}"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             bufsize=1, start_new_session=True)
@@ -159,7 +160,9 @@ def main(argv=None) -> None:
     from dgn_ros.sim.evaluation import HouseJob, run_house
 
     p = argparse.ArgumentParser()
-    p.add_argument("--detectors", default="ground_truth,nanodet")
+    p.add_argument("--detectors", default="ground_truth,nanodet,nanodet+xfeat",
+                   help="comma list of DETECTOR[+KEYPOINTS] (keypoints default none, as "
+                        "launch_scripts/sim.yaml)")
     p.add_argument("--houses", default=str(data_dir() / "houses" / "single-room.jsonl.gz"))
     p.add_argument("--house-index", type=int, default=1)
     p.add_argument("--width", type=int, default=320)
@@ -189,9 +192,11 @@ def main(argv=None) -> None:
           f"episode means {np.mean(base):.1f} ms (per-step weighted {np.mean(steps_ms):.1f} ms), "
           f"p95 {np.max([r.decision_ms_p95 for r in out.results]):.1f} ms")
     for det in args.detectors.split(","):
+        detector, _, keypoints = det.partition("+")
         try:
-            lat, skipped_ns, mem, succ = run_graph(det, episodes_file, out.episodes, sim_params,
-                                       args.domain_id, args.max_steps)
+            lat, skipped_ns, mem, succ = run_graph(detector, keypoints or "none", episodes_file,
+                                                   out.episodes, sim_params, args.domain_id,
+                                                   args.max_steps)
         except RuntimeError as exc:
             print(f"  {det}: not measured ({exc})")
             continue

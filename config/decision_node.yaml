@@ -8,7 +8,8 @@
     use_ekg: true
     use_ikg: true
     goal_category: ""           # fallback when describe_goal_image is absent; empty: abort
-    use_goal_keypoints: false   # the in-process harness gives the category only
+    use_goal_keypoints: false   # the in-process harness gives no keypoints ...
+    use_goal_appearance: true   # ... but the goal's colour histogram
     describe_timeout_s: 10.0
     max_steps: 500
     wait_for_step_done: true    # simulator; false on a robot

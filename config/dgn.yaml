@@ -47,6 +47,7 @@ decision:                         # Sec. III-B
   success_radius_m: 1.0
   goal_min_match_degree: 0.2
   goal_min_matches: 8
+  goal_min_appearance: 0.5        # colour-histogram similarity (Bhattacharyya) for the goal; 0: off
   visit_radius_m: 1.0
   min_frontier_cells: 3
   random_seed: 0
@@ -61,6 +62,8 @@ planning:                         # Sec. III-C
   allow_strafe: true
   max_actions: 400
 
-navigator:                        # ablations (Table III)
+navigator:                        # ablations (Table III), look-around scans
   use_ekg: true
   use_ikg: true
+  scan_at_start: true             # a full circle on the spot before the first decision
+  scan_at_frontier: false         # ... and on reaching each exploration target

@@ -5,7 +5,7 @@
     ekg_file: ""                    # empty: config/ekg.json (observation vocabulary, F_ext)
     detector_backend: ""            # "" (config's) | nanodet | yolov5 | yolov8 | ground_truth
     detector_model: ""
-    keypoint_backend: ""            # "" (config's) | xfeat | orb | akaze | superpoint
+    keypoint_backend: ""            # "" (config's) | xfeat | orb | akaze | superpoint | none
     reliability: reliable           # best_effort for a camera publishing best effort
     sync_tolerance_s: 0.0           # 0: colour/depth stamps must be equal
     sync_buffer_size: 10

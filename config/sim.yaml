@@ -32,6 +32,8 @@ perception:
   keypoints: none         # F_int extractor: orb, akaze, xfeat or none (category-only); orb/xfeat
                           # lose the goal on the sim's textures (dev SR 13.3 with orb), see sim/config.py
   max_keypoints: 1024
+  appearance: true        # colour histograms of observations and goal: tell instances of one
+                          # category apart (dgn_ros/core/appearance.py); false: category only
   detector_config: ""     # onnx mode: perception YAML ("" = config/perception.yaml, nanodet)
 evaluation:
   workers: 2

@@ -1,5 +1,6 @@
 # The whole DGN graph on the MuJoCo simulator (issue 6):
-#   dgn-launch launch_scripts/sim.yaml [detector:=nanodet] [sim_params:=my_sim_node.yaml]
+#   dgn-launch launch_scripts/sim.yaml [detector:=nanodet] [keypoints:=xfeat]
+#              [sim_params:=my_sim_node.yaml]
 #   dgn-navigate --image goal.png        # or call sim/load_episode and send its goal image
 # Perception uses the simulator's ground-truth segmentation by default (detector:=ground_truth);
 # any ONNX backend of perception_node works too (nanodet, yolov5, yolov8).
@@ -8,6 +9,9 @@ name: sim
 description: Simulator, perception, IKG, EKG, decision and planner nodes over loopback DDS.
 arguments:
   detector: {default: ground_truth, description: "perception_node detector_backend"}
+  # none: category-only goals and no F_int, as the in-process harness (config/sim.yaml
+  # perception.keypoints); xfeat/orb give observations and goal images keypoints
+  keypoints: {default: none, description: "perception_node keypoint_backend"}
   # a second sim_node parameter file, applied after the shipped one: houses_file, config_file
   # (image size...), episodes_file... (an empty-string override cannot be given on the ROS
   # command line, so these travel in a file; relative paths are relative to this file)
@@ -23,7 +27,8 @@ nodes:
   - name: perception_node
     executable: perception_node
     parameters: ["$(find-pkg-share dgn_ros)/config/perception_node.yaml"]
-    parameter_overrides: {detector_backend: "$(arg detector)", reliability: reliable}
+    parameter_overrides: {detector_backend: "$(arg detector)",
+                          keypoint_backend: "$(arg keypoints)", reliability: reliable}
     respawn: true
   - name: ikg_node
     executable: ikg_node

@@ -26,3 +26,6 @@ uint32 descriptor_size
 builtin_interfaces/Time stamp
 # Ground-truth instance id when known (simulator, evaluation only); -1 otherwise.
 int32 instance_hint
+# Appearance: colour histogram of the instance's pixels (mask, else box) in HSV, 12 x 4 x 4
+# bins (hue-major), as pixel counts (dgn_ros/core/appearance.py). Empty when not computed.
+float32[] appearance

@@ -129,6 +129,9 @@ class DecisionConfig:
     #: (the test is skipped when the goal image or the node has no keypoints).
     goal_min_match_degree: float = field(default=0.2, metadata=_range(0.0, 1.0))
     goal_min_matches: int = field(default=8, metadata=_range(0))
+    #: A goal-category instance is the goal when the Bhattacharyya coefficient of its colour
+    #: histogram and the goal's reaches this (when both have one; 0: appearance is ignored).
+    goal_min_appearance: float = field(default=0.5, metadata=_range(0.0, 1.0))
     #: A sub-target is marked visited once the robot is this close (or at its approach point).
     visit_radius_m: float = field(default=1.0, metadata=_range(0.0, lo_open=True))
     #: Frontier clusters smaller than this many cells are ignored when exploring.
@@ -159,12 +162,17 @@ class PlanningConfig:
 
 @dataclass
 class NavigatorConfig:
-    """Ablation switches of Table III."""
+    """Ablation switches of Table III, and the look-around scans."""
 
     #: False: random prompts instead of P(c_i | c_target) ("w/o EKG").
     use_ekg: bool = True
     #: False: no memory, only the instances of the latest frame ("w/o IKG").
     use_ikg: bool = True
+    #: Turn on the spot through a full circle before the first decision of a goal, so that
+    #: the first decision sees everything around the start (turning adds no path length).
+    scan_at_start: bool = True
+    #: The same scan on reaching each exploration (frontier) target.
+    scan_at_frontier: bool = False
 
 
 @dataclass

@@ -21,13 +21,17 @@ Two rules behind one :class:`DecisionRule` protocol so the evaluation can compar
 Both rules share the goal test and the exploration fallback:
 
 * the goal is *matched* by a goal-category node whose keypoints match the goal image
-  (``goal_min_matches`` and ``goal_min_match_degree``), or by any goal-category node when the
-  goal image or the node has no keypoints (category-only goals, ground-truth semantics). A
-  matched goal always wins; the decision is ``done`` once the robot is within
-  ``success_radius_m`` of it (or the navigator reports it stands at its approach point);
+  (``goal_min_matches`` and ``goal_min_match_degree``) and whose colour histogram resembles
+  the goal's (``goal_min_appearance``), each test applied when both sides carry the feature;
+  with neither (a category-only goal) any goal-category node matches. A matched goal always
+  wins; the decision is ``done`` once the robot is within ``success_radius_m`` of it (or the
+  navigator reports it stands at its approach point). Unmatched goal-category nodes stay
+  candidates (g_target = (1 + m) / 2): the robot goes to look at them closer;
 * with no candidate the robot explores the *nearest frontier* (free cells bordering unknown
   space, clusters of at least ``min_frontier_cells``), target = the frontier cell nearest to
-  the robot; with no frontier either the decision is ``none``.
+  the robot; with no frontier either, the best unmatched goal-category node (highest m, then
+  nearest) is taken as the goal - a best guess rather than giving up - and without one the
+  decision is ``none``.
 """
 
 from __future__ import annotations
@@ -38,21 +42,24 @@ from typing import Callable, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from dgn_ros.core.appearance import appearance_similarity
 from dgn_ros.core.config import DecisionConfig
 from dgn_ros.core.ikg import InternalKnowledgeGraph
 from dgn_ros.core.matching import KeypointMatcher, match_degree
-from dgn_ros.core.occupancy import OccupancyGrid
+from dgn_ros.core.occupancy import OccupancyGrid, dilate
 
 DOOR_CATEGORIES = ("Door", "Doorway", "Doorframe")
 
 
 @dataclass
 class GoalDescription:
-    """What to find: a category (AI2-THOR type) and, optionally, the goal image's F_int."""
+    """What to find: a category (AI2-THOR type) and, optionally, the goal image's F_int
+    (keypoints + descriptors) and the goal instance's colour histogram (``appearance``)."""
 
     category: str
     keypoints: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))
     descriptors: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.float32))
+    appearance: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
 
     def __post_init__(self) -> None:
         if not isinstance(self.category, str) or not self.category:
@@ -60,6 +67,7 @@ class GoalDescription:
         self.keypoints = np.asarray(self.keypoints, dtype=np.float32).reshape(-1, 2)
         d = np.asarray(self.descriptors, dtype=np.float32)
         self.descriptors = d if d.ndim == 2 else d.reshape(0, 0)
+        self.appearance = np.asarray(self.appearance, dtype=np.float32).reshape(-1)
 
 
 @dataclass
@@ -90,6 +98,11 @@ class DecisionContext:
     excluded: frozenset[int] = frozenset()   # nodes found unreachable by the planner
     #: exploration targets already reached: frontier cells within visit_radius_m are ignored
     explored_xy: tuple[tuple[float, float], ...] = ()
+    #: () -> bool mask over ``grid``: the cells the robot can drive to (None: unknown). Frontier
+    #: cells farther than ``reach_tolerance_cells`` from them are not candidates: choosing
+    #: one would only fail in A* (and each failure used to cost a step and the frontier)
+    reachable: Callable[[], np.ndarray | None] | None = None
+    reach_tolerance_cells: float = 2.0
 
 
 @runtime_checkable
@@ -101,20 +114,36 @@ class DecisionRule(Protocol):
 
 
 def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
-    """For every goal-category node: ``(match degree m, confirmed goal?)``."""
+    """For every goal-category node: ``(match degree m, confirmed goal?)``.
+
+    Two tests, each applied only when both the goal and the node carry its feature: keypoints
+    (``goal_min_matches`` matches with a match degree of at least ``goal_min_match_degree``)
+    and appearance (colour-histogram similarity of at least ``goal_min_appearance``; 0 turns
+    the test off). The node is confirmed when every applicable test passes - with neither, a
+    category-only goal, every goal-category node is. m is the mean of the applicable degrees
+    (the keypoint match degree, the appearance similarity), 0 with neither.
+    """
     out: dict[int, tuple[float, bool]] = {}
-    gd = ctx.goal.descriptors
-    for nid in ctx.ikg.nodes_of(ctx.goal.category):
+    goal = ctx.goal
+    gd = goal.descriptors
+    use_app = ctx.cfg.goal_min_appearance > 0 and goal.appearance.size > 0
+    for nid in ctx.ikg.nodes_of(goal.category):
         if nid in ctx.excluded:
             continue
-        de = ctx.ikg.node(nid)["descriptors"]
-        if gd.size == 0 or de.size == 0 or gd.shape[1] != de.shape[1]:
-            out[nid] = (0.0, True)
-            continue
-        m = ctx.matcher.match(gd, de)
-        deg = match_degree(m, gd.shape[0], de.shape[0])
-        out[nid] = (deg, len(m) >= ctx.cfg.goal_min_matches
-                    and deg >= ctx.cfg.goal_min_match_degree)
+        data = ctx.ikg.node(nid)
+        degrees, ok = [], True
+        de = data["descriptors"]
+        if gd.size and de.size and gd.shape[1] == de.shape[1]:
+            m = ctx.matcher.match(gd, de)
+            deg = match_degree(m, gd.shape[0], de.shape[0])
+            degrees.append(deg)
+            ok &= len(m) >= ctx.cfg.goal_min_matches and deg >= ctx.cfg.goal_min_match_degree
+        sim = appearance_similarity(goal.appearance, data.get("appearance", ())) \
+            if use_app else None
+        if sim is not None:
+            degrees.append(sim)
+            ok &= sim >= ctx.cfg.goal_min_appearance
+        out[nid] = (float(np.mean(degrees)) if degrees else 0.0, bool(ok))
     return out
 
 
@@ -123,35 +152,59 @@ def _dist(ctx: DecisionContext, nid: int) -> float:
     return math.hypot(p[0] - ctx.robot_xy[0], p[1] - ctx.robot_xy[1])
 
 
-def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]]
-                   ) -> Decision | None:
-    confirmed = [nid for nid, (_, ok) in matches.items() if ok]
-    if not confirmed:
+def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
+                   unconfirmed: bool = False) -> Decision | None:
+    """Approach the best confirmed goal node, or say Done at it. With ``unconfirmed`` (nothing
+    else is left to explore) the best goal-category node counts even though its features did
+    not confirm it: the robot's best guess beats giving up."""
+    pool = [nid for nid, (_, ok) in matches.items() if ok or unconfirmed]
+    if not pool:
         return None
-    best = min(confirmed, key=lambda n: (-matches[n][0], _dist(ctx, n), n))
+    best = min(pool, key=lambda n: (-matches[n][0], _dist(ctx, n), n))
     p = ctx.ikg.node(best)["position"]
     xy = (float(p[0]), float(p[1]))
     d = _dist(ctx, best)
+    what = "goal matched" if matches[best][1] else "best unconfirmed goal candidate"
     if d <= ctx.cfg.success_radius_m or ctx.at_goal_approach:
         return Decision("done", best, xy, is_goal=True,
-                        reason=f"goal matched (m={matches[best][0]:.2f}) at {d:.2f} m")
+                        reason=f"{what} (m={matches[best][0]:.2f}) at {d:.2f} m")
     return Decision("instance", best, xy, is_goal=True,
-                    reason=f"goal matched (m={matches[best][0]:.2f}), approaching")
+                    reason=f"{what} (m={matches[best][0]:.2f}), approaching")
+
+
+def _explore_or_best_guess(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
+                           explore: Callable[[DecisionContext], "Decision"]) -> "Decision":
+    """Explore; when nothing is left to explore, go to the best unconfirmed goal candidate."""
+    d = explore(ctx)
+    if d.kind == "none":
+        guess = _goal_decision(ctx, matches, unconfirmed=True)
+        if guess is not None:
+            return guess
+    return d
 
 
 def _frontiers(ctx: DecisionContext) -> list:
+    """Frontier clusters without the cells near reached exploration targets and, when the
+    context knows it, without the cells the robot cannot reach."""
     assert ctx.grid is not None
     fronts = ctx.grid.frontiers(ctx.cfg.min_frontier_cells)
-    if not ctx.explored_xy:
+    reach = ctx.reachable() if ctx.reachable is not None else None
+    if reach is not None:
+        reach = dilate(reach, ctx.reach_tolerance_cells)
+    if not ctx.explored_xy and reach is None:
         return fronts
-    done = np.array(ctx.explored_xy, dtype=np.float64)
+    done = np.array(ctx.explored_xy, dtype=np.float64).reshape(-1, 2)
     keep = []
     for f in fronts:
-        xy = ctx.grid.cells_to_world(f.cells)
-        near = (np.hypot(xy[:, None, 0] - done[None, :, 0], xy[:, None, 1] - done[None, :, 1])
-                <= ctx.cfg.visit_radius_m).any(axis=1)
-        if (~near).sum() >= ctx.cfg.min_frontier_cells:
-            keep.append(type(f)(f.cells[~near], f.centroid_xy))
+        ok = np.ones(len(f.cells), dtype=bool)
+        if reach is not None:
+            ok &= reach[f.cells[:, 0], f.cells[:, 1]]
+        if len(done):
+            xy = ctx.grid.cells_to_world(f.cells)
+            ok &= ~(np.hypot(xy[:, None, 0] - done[None, :, 0], xy[:, None, 1] - done[None, :, 1])
+                    <= ctx.cfg.visit_radius_m).any(axis=1)
+        if ok.sum() >= ctx.cfg.min_frontier_cells:
+            keep.append(type(f)(f.cells[ok], f.centroid_xy))
     keep.sort(key=lambda f: -f.size)
     return keep
 
@@ -227,7 +280,7 @@ class PriorityRule:
         ikg = ctx.ikg
         ids = ikg.node_ids
         if not ids:
-            return explore_nearest_frontier(ctx)
+            return _explore_or_best_guess(ctx, matches, explore_nearest_frontier)
         sigma_all = np.array([ikg.node(n)["sigma"] for n in ids], dtype=np.float64)
         fre_all = g_fre(sigma_all)
         cand, probs, degs, fres = [], [], [], []
@@ -242,7 +295,7 @@ class PriorityRule:
                 degs.append(matches.get(nid, (0.0, False))[0])
                 fres.append(fre_all[k])
         if not cand:
-            return explore_nearest_frontier(ctx)
+            return _explore_or_best_guess(ctx, matches, explore_nearest_frontier)
         same = np.array([n in matches for n in cand])
         gt = g_target(same, np.array(degs))
         gd = g_dis(np.array([_dist(ctx, n) for n in cand]))
@@ -287,7 +340,7 @@ class FallbackChainRule:
             nid = min(doors, key=lambda n: (_dist(ctx, n), n))
             pos = ikg.node(nid)["position"]
             return Decision("instance", nid, (float(pos[0]), float(pos[1])), reason="door")
-        return explore_largest_frontier(ctx)
+        return _explore_or_best_guess(ctx, matches, explore_largest_frontier)
 
 
 def make_rule(name: str) -> DecisionRule:

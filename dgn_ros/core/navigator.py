@@ -10,10 +10,17 @@ target".
 Ablations (Table III): ``use_ekg=False`` replaces P(c_i | c_target) with random prompts (one
 uniform random number per category and episode); ``use_ikg=False`` forgets every frame, so the
 decision sees only the instances in view and picks the most correlated one.
+
+Look-around scans (``navigator.scan_at_start`` / ``scan_at_frontier``): the camera sees one
+90-degree sector, so the robot turns on the spot through a full circle before the first decision
+of a goal (and, optionally, on reaching each frontier) - a goal standing behind the start was
+otherwise found only after a long detour. Turning adds no path length (SPL counts metres), only
+steps; a scan ends early as soon as the goal is recognised.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -29,7 +36,7 @@ from dgn_ros.core.ekg import ExternalKnowledgeGraph
 from dgn_ros.core.ikg import InternalKnowledgeGraph
 from dgn_ros.core.matching import KeypointMatcher, MutualNearestNeighbourMatcher
 from dgn_ros.core.observation import InstanceObservation
-from dgn_ros.core.occupancy import OccupancyGrid
+from dgn_ros.core.occupancy import OccupancyGrid, reachable_from
 from dgn_ros.core.vocabulary import coco_to_thor
 
 
@@ -56,6 +63,7 @@ class _StepState:
     idle_turns: int = 0
     last_action: str | None = None
     last_pose: tuple[float, float, float] | None = None
+    scan_turns: int = 0   # RotateLeft actions of a look-around scan still to come
 
 
 class Navigator:
@@ -89,9 +97,11 @@ class Navigator:
 
     def set_goal(self, goal: GoalDescription) -> None:
         cat = coco_to_thor(goal.category, set(self.ekg.categories)) or goal.category
-        self.goal = GoalDescription(cat, goal.keypoints, goal.descriptors)
+        self.goal = GoalDescription(cat, goal.keypoints, goal.descriptors, goal.appearance)
         self._state = _StepState()
         self._at_goal_approach = False
+        if self.cfg.navigator.scan_at_start:
+            self._state.scan_turns = self._full_circle_turns() - 1
 
     def prior(self, category: str) -> float:
         """P(category | goal category), or the random prompt of the w/o-EKG ablation."""
@@ -135,8 +145,7 @@ class Navigator:
             if cat is None:
                 continue  # no household counterpart: the EKG cannot use it
             if cat != ob.category:
-                ob = InstanceObservation(cat, ob.score, ob.bbox, ob.position, ob.keypoints,
-                                         ob.descriptors, ob.stamp, ob.instance_hint)
+                ob = dataclasses.replace(ob, category=cat)
             obs.append(ob)
         if not self.use_ikg:
             self.ikg = InternalKnowledgeGraph(self.ekg.categories, self.cfg.ikg, self.matcher)
@@ -149,10 +158,18 @@ class Navigator:
     def decide(self, robot_pose: Sequence[float]) -> Decision:
         if self.goal is None:
             raise RuntimeError("set_goal() must be called before decide()")
-        ctx = DecisionContext(self.ikg, self.goal, self.prior,
-                              (float(robot_pose[0]), float(robot_pose[1])), self.grid,
+        xy = (float(robot_pose[0]), float(robot_pose[1]))
+
+        def reachable() -> np.ndarray | None:
+            if self.grid is None:
+                return None
+            return reachable_from(self._blocked(xy), self.grid.world_to_cell(*xy))
+
+        ctx = DecisionContext(self.ikg, self.goal, self.prior, xy, self.grid,
                               self.cfg.decision, self.matcher, self._at_goal_approach,
-                              frozenset(self.excluded), tuple(self.explored_xy))
+                              frozenset(self.excluded), tuple(self.explored_xy), reachable,
+                              max(self.cfg.planning.robot_radius_m, self.grid.resolution)
+                              / self.grid.resolution if self.grid is not None else 2.0)
         return self.rule.decide(ctx)
 
     def _blocked(self, around_xy: tuple[float, float] | None = None) -> np.ndarray:
@@ -235,6 +252,12 @@ class Navigator:
         if st.last_action in _MOVES and st.last_pose is not None and math.hypot(
                 pose[0] - st.last_pose[0], pose[1] - st.last_pose[1]) < 0.25 * p.move_step_m:
             self._mark_bump(st.last_pose, st.last_action)
+        if st.scan_turns > 0:
+            if self.decide(pose).is_goal:
+                st.scan_turns = 0  # the goal is in sight: go for it
+            else:
+                st.scan_turns -= 1
+                return self._turn(pose)
         replan = not st.queue or st.plan is None
         if not replan and st.expected_pose is not None:
             ex = st.expected_pose
@@ -250,6 +273,10 @@ class Navigator:
             return self._emit(pose)
         if st.plan is not None and not st.queue:
             self._reached(st.plan)
+            if st.scan_turns > 0:  # a frontier reached: look around before deciding
+                st.plan = None
+                st.scan_turns -= 1
+                return self._turn(pose)
         for _ in range(4):  # a reached target may need another decision at once
             decision = self.decide(pose)
             if decision.kind == "done":
@@ -274,8 +301,16 @@ class Navigator:
         # nothing to go to: look around, then give up
         st.plan, st.queue = None, []
         st.idle_turns += 1
-        if st.idle_turns > int(round(360.0 / p.rotate_step_deg)):
+        if st.idle_turns > self._full_circle_turns():
             return "Done"
+        return self._turn(pose)
+
+    def _full_circle_turns(self) -> int:
+        return max(1, int(round(360.0 / self.cfg.planning.rotate_step_deg)))
+
+    def _turn(self, pose: tuple[float, float, float]) -> str:
+        p = self.cfg.planning
+        st = self._state
         st.expected_pose = apply_action(pose, "RotateLeft", p.move_step_m, p.rotate_step_deg)
         st.last_action, st.last_pose = "RotateLeft", pose
         return "RotateLeft"
@@ -297,6 +332,8 @@ class Navigator:
         dec = plan.decision
         if dec.kind == "explore":
             self.explored_xy.append(plan.goal_xy)
+            if self.cfg.navigator.scan_at_frontier and not closest:
+                self._state.scan_turns = self._full_circle_turns() - 1
         if dec.kind == "instance" and dec.node_id is not None and dec.node_id in self.ikg.graph:
             if dec.is_goal:
                 pos = self.ikg.node(dec.node_id)["position"]

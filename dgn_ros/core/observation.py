@@ -26,6 +26,8 @@ class InstanceObservation:
         stamp: observation time, seconds.
         instance_hint: ground-truth instance id when known (simulator); -1 otherwise. Never used
             by the algorithms, only by evaluation.
+        appearance: colour histogram of the instance's pixels (pixel counts,
+            :func:`dgn_ros.core.appearance.colour_histogram`); empty when not computed.
     """
 
     category: str
@@ -36,3 +38,4 @@ class InstanceObservation:
     descriptors: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.float32))
     stamp: float = 0.0
     instance_hint: int = -1
+    appearance: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))

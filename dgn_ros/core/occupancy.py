@@ -44,6 +44,20 @@ def disk_offsets(radius_cells: float) -> np.ndarray:
     return np.stack([dy[keep], dx[keep]], axis=1)
 
 
+def reachable_from(blocked: np.ndarray, cell: tuple[int, int]) -> np.ndarray | None:
+    """Cells connected to ``cell`` through unblocked cells; None when ``cell`` is off the grid
+    or blocked itself. 4-connectivity: A* moves diagonally only where both orthogonal cells
+    are free, so its reachable set is exactly the 4-connected component."""
+    import cv2
+
+    blocked = np.asarray(blocked, dtype=bool)
+    r, c = cell
+    if not (0 <= r < blocked.shape[0] and 0 <= c < blocked.shape[1]) or blocked[r, c]:
+        return None
+    _, labels = cv2.connectedComponents((~blocked).astype(np.uint8), connectivity=4)
+    return labels == labels[r, c]
+
+
 def dilate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
     """Binary dilation of ``mask`` by a disk (shifted ORs; no scipy needed)."""
     mask = np.asarray(mask, dtype=bool)

@@ -8,8 +8,9 @@ Design (decided for issue 6):
   Navigator with a private copy of the EKG per goal (the harness builds one agent per
   episode), the planning step sizes overridden by the parameters ``move_step_m`` /
   ``rotate_step_deg`` (the simulator's), ``navigator.step(observations, depth, K,
-  T_map_camera, robot_pose, stamp)`` once per frame, and a goal made of the category only
-  (``use_goal_keypoints: false``, as the harness does).
+  T_map_camera, robot_pose, stamp)`` once per frame, and a goal made of the category and
+  the goal's colour histogram, without keypoints (``use_goal_keypoints: false``,
+  ``use_goal_appearance: true``, as the harness does).
 - Inputs: ``dgn/observations`` (InstanceObservationArray -> core InstanceObservation:
   positions in ``map``, keypoints/descriptors unflattened; robot_pose -> (x, y, yaw);
   camera_pose -> T_map_camera) and the aligned depth + camera_info with the same stamp (for
@@ -85,6 +86,9 @@ PARAMETERS = [
                   "(read at each goal, so it may be set between goals)"),
     ParameterSpec("use_goal_keypoints", False,
                   "pass the goal image's keypoints to the navigator (the harness does not)"),
+    ParameterSpec("use_goal_appearance", True,
+                  "pass the goal's colour histogram to the navigator (the harness does, "
+                  "config/sim.yaml perception.appearance)"),
     ParameterSpec("describe_timeout_s", 10.0, "wait for describe_goal_image",
                   minimum=0.0, maximum=120.0),
     ParameterSpec("max_steps", 500, "step budget when the goal gives 0 (paper: 500)",
@@ -152,7 +156,8 @@ def observations_from_msg(msg) -> list[InstanceObservation]:
             category=o.category, score=float(o.score), bbox=tuple(float(v) for v in o.bbox),
             position=np.array([o.position.x, o.position.y, o.position.z], dtype=np.float64),
             keypoints=kp, descriptors=desc, stamp=stamp_to_ns(o.stamp) * 1e-9,
-            instance_hint=int(o.instance_hint)))
+            instance_hint=int(o.instance_hint),
+            appearance=np.asarray(o.appearance, dtype=np.float32)))
     return out
 
 
@@ -353,16 +358,17 @@ class DecisionNode(Node):
         goal = goal_handle.request
         feedback = NavigateToImage.Feedback(step=0, state="describing_goal")
         goal_handle.publish_feedback(feedback)
-        category, keypoints, descriptors = self.describe_goal(goal)
+        category, keypoints, descriptors, appearance = self.describe_goal(goal)
         self.log_priors(category)
         self.reset_ikg()
         nav = Navigator(self.dgn_cfg, ExternalKnowledgeGraph.from_dict(self.ekg_dict))
         self.navigator = nav
         nav.reset()
-        if p["use_goal_keypoints"] and len(keypoints):
-            nav.set_goal(GoalDescription(category, keypoints, descriptors))
-        else:
-            nav.set_goal(GoalDescription(category))
+        nav.set_goal(GoalDescription(
+            category,
+            keypoints if p["use_goal_keypoints"] else np.zeros((0, 2), np.float32),
+            descriptors if p["use_goal_keypoints"] else np.zeros((0, 0), np.float32),
+            appearance if p["use_goal_appearance"] else np.zeros(0, np.float32)))
         self.get_logger().info(f"goal: {nav.goal.category}")
         max_steps = int(goal.max_steps) or p["max_steps"]
         with self._cond:
@@ -428,7 +434,8 @@ class DecisionNode(Node):
 
     # ---- pieces of the loop ---------------------------------------------------------------
 
-    def describe_goal(self, goal) -> tuple[str, np.ndarray, np.ndarray]:
+    def describe_goal(self, goal) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+        """(category, keypoints, descriptors, colour histogram) of the goal image."""
         from dgn_interfaces.srv import DescribeGoalImage
 
         p = self.params
@@ -444,15 +451,18 @@ class DecisionNode(Node):
                 d = int(resp.descriptor_size)
                 desc = (np.asarray(resp.descriptors, np.float32).reshape(-1, d) if d
                         else np.zeros((len(kp), 0), np.float32))
+                app = np.asarray(resp.appearance, np.float32)
                 self.get_logger().info(f"goal image described: {resp.category} "
-                                       f"(score {resp.score:.2f}, {len(kp)} keypoints)")
-                return resp.category, kp, desc
+                                       f"(score {resp.score:.2f}, {len(kp)} keypoints, "
+                                       f"{'a' if app.size else 'no'} colour histogram)")
+                return resp.category, kp, desc, app
             reason = ("describe_goal_image timed out" if resp is None
                       else f"describe_goal_image failed: {resp.message or 'no category'}")
         if not fallback:
             raise GoalAborted(f"{reason} and the parameter goal_category is empty")
         self.get_logger().warning(f"{reason}; using goal_category '{fallback}'")
-        return fallback, np.zeros((0, 2), np.float32), np.zeros((0, 0), np.float32)
+        return (fallback, np.zeros((0, 2), np.float32), np.zeros((0, 0), np.float32),
+                np.zeros(0, np.float32))
 
     def log_priors(self, category: str) -> None:
         from dgn_interfaces.srv import QueryPriors

@@ -23,6 +23,7 @@ of silently starting empty. ``ikg/reset`` clears the graph for a new episode.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -103,8 +104,7 @@ class IkgMapper:
             if cat is None:
                 continue
             if cat != ob.category:
-                ob = InstanceObservation(cat, ob.score, ob.bbox, ob.position, ob.keypoints,
-                                         ob.descriptors, ob.stamp, ob.instance_hint)
+                ob = dataclasses.replace(ob, category=cat)
             kept.append(ob)
             index.append(k)
         ids = self.ikg.add_observations(kept, self.grid, robot_xy, stamp)
@@ -152,7 +152,8 @@ def observation_from_msg(m, stamp_s: float) -> InstanceObservation:
     return InstanceObservation(
         category=m.category, score=float(m.score), bbox=tuple(float(v) for v in m.bbox),
         position=np.array([m.position.x, m.position.y, m.position.z], dtype=np.float64),
-        keypoints=kp, descriptors=de, stamp=float(st), instance_hint=int(m.instance_hint))
+        keypoints=kp, descriptors=de, stamp=float(st), instance_hint=int(m.instance_hint),
+        appearance=np.asarray(m.appearance, dtype=np.float32))
 
 
 def snapshot_msg(mapper: IkgMapper, frame_id: str, stamp):

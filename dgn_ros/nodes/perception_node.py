@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import array
 import json
-import math
 import time
 from collections import OrderedDict, deque
 
@@ -50,7 +49,7 @@ PARAMETERS = [
                   "the config's", choices=("", "nanodet", "yolov5", "yolov8", "ground_truth")),
     ParameterSpec("detector_model", "", "overrides detector.model (ONNX path); empty: config's"),
     ParameterSpec("keypoint_backend", "", "overrides keypoints.backend; empty: the config's",
-                  choices=("", "xfeat", "orb", "akaze", "superpoint")),
+                  choices=("", "xfeat", "orb", "akaze", "superpoint", "none")),
     ParameterSpec("reliability", "reliable", "QoS reliability of the camera subscriptions "
                   "(best_effort also matches reliable publishers)",
                   choices=("reliable", "best_effort")),
@@ -362,13 +361,13 @@ class PerceptionNode(Node):
             m.descriptor_size = int(desc.shape[1]) if desc.ndim == 2 else 0
             m.stamp = color_msg.header.stamp  # every instance of the frame: the frame time
             m.instance_hint = int(obs.instance_hint)
+            m.appearance = array.array(
+                "f", np.ascontiguousarray(obs.appearance, np.float32).reshape(-1).tobytes())
             out.observations.append(m)
         return out
 
     # -- goal image ---------------------------------------------------------------------
     def on_describe(self, request, response):
-        from dgn_ros.core.vocabulary import coco_to_thor
-
         try:
             rgb = color_to_rgb(request.image, "goal image")
         except FrameError as exc:
@@ -392,31 +391,26 @@ class PerceptionNode(Node):
         saved = self.perception.detector
         self.perception.detector = detector
         try:
-            category, points, descriptors = self.perception.describe_goal_image(rgb)
-            detections = detector.detect(rgb)
+            goal = self.perception.describe_goal(rgb)
         except ValueError as exc:
             response.success = False
             response.message = f"describe_goal_image failed: {exc}"
             return response
         finally:
             self.perception.detector = saved
-        if category is None:
+        if goal.category is None:
             response.success = False
             response.message = "no object of the vocabulary found in the goal image"
         else:
-            h, w = rgb.shape[:2]
-            cats = frozenset(self.perception.categories)
-            best = max((d for d in detections if coco_to_thor(d.label, cats) == category),
-                       key=lambda d: d.score * math.sqrt(
-                           max(d.box_xyxy[2] - d.box_xyxy[0], 0) *
-                           max(d.box_xyxy[3] - d.box_xyxy[1], 0) / float(h * w)))
             response.success = True
-            response.message = f"goal: {category}"
-            response.category = category
-            response.score = float(best.score)
-            response.bbox = [float(v) for v in best.box_xyxy]
-        points = np.asarray(points, np.float32)
-        descriptors = np.asarray(descriptors, np.float32)
+            response.message = f"goal: {goal.category}"
+            response.category = goal.category
+            response.score = float(goal.detection.score)
+            response.bbox = [float(v) for v in goal.detection.box_xyxy]
+            response.appearance = array.array(
+                "f", np.ascontiguousarray(goal.appearance, np.float32).tobytes())
+        points = np.asarray(goal.keypoints, np.float32)
+        descriptors = np.asarray(goal.descriptors, np.float32)
         response.keypoints = array.array("f", np.ascontiguousarray(points).tobytes())
         response.descriptors = array.array("f", np.ascontiguousarray(descriptors).tobytes())
         response.descriptor_size = int(descriptors.shape[1]) if descriptors.ndim == 2 else 0

@@ -46,7 +46,9 @@ class DetectorConfig:
 class KeypointConfig:
     """Keypoint extractor for F_int."""
 
-    backend: Literal["xfeat", "orb", "akaze", "superpoint"] = "xfeat"
+    #: ``none``: no F_int at all (observations and goals carry no keypoints: category-only
+    #: goals, the simulator harness's default); saves the extractor's time per frame
+    backend: Literal["xfeat", "orb", "akaze", "superpoint", "none"] = "xfeat"
     model: str | None = None
     max_keypoints: int = field(default=2048, metadata=_range(1, 100_000))
 
@@ -83,6 +85,9 @@ class PerceptionConfig:
     robot_size_m: float = field(default=0.2, metadata=_range(0.0, 10.0, lo_open=True))
     #: onnxruntime intra-op threads (0: all cores).
     threads: int = field(default=0, metadata=_range(0, 256))
+    #: Colour histogram of every observation and of the goal (dgn_ros/core/appearance.py), so
+    #: that the goal instance is told from other instances of its category.
+    appearance: bool = True
 
 
 def load_perception_config(path: str | os.PathLike | None = None,

@@ -2,7 +2,8 @@
 
 Detector → label mapped to the EKG vocabulary (AI2-THOR types, :func:`coco_to_thor`) → robust
 depth in the box or mask → pinhole back-projection → map frame → keypoints inside the box
-(F_int) → F_ext of every instance of the frame (Eq. 1-2, :func:`external_features`). The same
+(F_int) and the colour histogram of the mask or box (:mod:`dgn_ros.core.appearance`) → F_ext
+of every instance of the frame (Eq. 1-2, :func:`external_features`). The same
 object serves the ROS perception node and the in-process evaluation.
 """
 
@@ -14,6 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
+from dgn_ros.core.appearance import colour_histogram
 from dgn_ros.core.features import external_features
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
@@ -22,6 +24,17 @@ from dgn_ros.perception.backprojection import (
 from dgn_ros.perception.config import PerceptionConfig
 from dgn_ros.perception.detectors import Detection, Detector, make_detector
 from dgn_ros.perception.keypoints import KeypointExtractor, Keypoints, make_keypoint_extractor
+
+
+@dataclass
+class GoalImageDescription:
+    """What :meth:`InstancePerception.describe_goal` found in a goal image."""
+
+    category: str | None
+    detection: Detection | None
+    keypoints: np.ndarray
+    descriptors: np.ndarray
+    appearance: np.ndarray
 
 
 @dataclass
@@ -61,7 +74,8 @@ class InstancePerception:
             d.iou_threshold, d.max_detections, config.threads, d.letterbox, id_to_category,
             d.min_mask_pixels)
         k = config.keypoints
-        extractor = make_keypoint_extractor(k.backend, k.model, k.max_keypoints, config.threads)
+        extractor = (None if k.backend == "none" else
+                     make_keypoint_extractor(k.backend, k.model, k.max_keypoints, config.threads))
         return cls(detector, extractor, intrinsics, config, categories)
 
     def process(self, rgb: np.ndarray, depth: np.ndarray, t_map_camera: np.ndarray,
@@ -96,12 +110,14 @@ class InstancePerception:
                 v = (det.box_xyxy[1] + det.box_xyxy[3]) / 2.0
             position = to_map(backproject(u, v, z, self.intrinsics), t_map_camera)
             inside = kps.inside(det.box_xyxy, det.mask) if kps is not None else None
+            appearance = (colour_histogram(rgb, det.mask, det.box_xyxy)
+                          if self.config.appearance else np.zeros(0, np.float32))
             observations.append(InstanceObservation(
                 category=category, score=det.score, bbox=det.box_xyxy, position=position,
                 keypoints=inside.points if inside is not None else np.zeros((0, 2), np.float32),
                 descriptors=inside.descriptors if inside is not None else np.zeros(
                     (0, 0), np.float32),
-                stamp=stamp, instance_hint=det.instance_hint))
+                stamp=stamp, instance_hint=det.instance_hint, appearance=appearance))
         t3 = time.perf_counter()
         fext = self.external_features(observations)
         t4 = time.perf_counter()
@@ -118,15 +134,15 @@ class InstancePerception:
         idx = [self._index.get(o.category, -1) for o in observations]
         return external_features(pos, idx, len(self.categories), self.config.robot_size_m)
 
-    def describe_goal_image(self, rgb: np.ndarray, depth: np.ndarray | None = None
-                            ) -> tuple[str | None, np.ndarray, np.ndarray]:
-        """The goal image's target category and keypoints (F_int of the target).
+    def describe_goal(self, rgb: np.ndarray) -> GoalImageDescription:
+        """The goal image's target: category, detection, keypoints inside it (F_int) and its
+        colour histogram.
 
         The target is chosen by :func:`dgn_ros.perception.goal.choose_goal` (the detection the
         image faces, preferring COCO-covered categories), the same rule the simulator agents
-        use. Its keypoints are those inside its box; with no mapped detection the category is
-        None and all keypoints of the image are returned. ``depth`` is accepted for symmetry
-        and not needed.
+        use. Its keypoints are those inside its box (mask); with no mapped detection the
+        category and detection are None, the keypoints are all of the image's and the
+        histogram is empty.
         """
         from dgn_ros.core.vocabulary import COCO_TO_THOR
         from dgn_ros.perception.goal import GoalCandidate, choose_goal
@@ -141,15 +157,27 @@ class InstancePerception:
                 mapped.append((det, category))
         pick = choose_goal([GoalCandidate(c, d.box_xyxy, d.mask, d.score) for d, c in mapped],
                            w, h, preferred=COCO_TO_THOR.values())
-        if kps is None:
-            empty = np.zeros((0, 2), np.float32)
-            return (None if pick is None else mapped[pick][1]), empty, np.zeros((0, 0),
-                                                                                np.float32)
+        no_app = np.zeros(0, np.float32)
         if pick is None:
-            return None, kps.points, kps.descriptors
+            points = kps.points if kps is not None else np.zeros((0, 2), np.float32)
+            desc = kps.descriptors if kps is not None else np.zeros((0, 0), np.float32)
+            return GoalImageDescription(None, None, points, desc, no_app)
         det, category = mapped[pick]
+        app = (colour_histogram(rgb, det.mask, det.box_xyxy) if self.config.appearance
+               else no_app)
+        if kps is None:
+            return GoalImageDescription(category, det, np.zeros((0, 2), np.float32),
+                                        np.zeros((0, 0), np.float32), app)
         inside = kps.inside(det.box_xyxy, det.mask)
-        return category, inside.points, inside.descriptors
+        return GoalImageDescription(category, det, inside.points, inside.descriptors, app)
+
+    def describe_goal_image(self, rgb: np.ndarray, depth: np.ndarray | None = None
+                            ) -> tuple[str | None, np.ndarray, np.ndarray]:
+        """The goal image's target category and keypoints (F_int of the target); see
+        :meth:`describe_goal`, which also gives the detection and the colour histogram.
+        ``depth`` is accepted for symmetry and not needed."""
+        d = self.describe_goal(rgb)
+        return d.category, d.keypoints, d.descriptors
 
 
 def describe_goal_image(rgb: np.ndarray, depth: np.ndarray | None = None,

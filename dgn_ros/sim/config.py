@@ -105,6 +105,9 @@ class PerceptionConfig:
     #: ratio 0.8, so goals are never confirmed (dev: DGN SR 13.3 with orb, see results)
     keypoints: str = "none"
     max_keypoints: int = 1024  # per image, strongest first
+    #: colour histogram of every observation and of the goal (dgn_ros/core/appearance.py): tells
+    #: the goal instance from other instances of its category, from any viewpoint
+    appearance: bool = True
     #: detector config of the ``onnx`` mode; "" = config/perception.yaml (nanodet)
     detector_config: str = ""
 
@@ -127,6 +130,9 @@ class EvaluationConfig:
     perception: str = "gt"  # gt, noisy or onnx (PERCEPTION_MODES)
     pictures: int = 20  # trajectory PNGs written (first N episodes per agent)
     agent_seed: int = 0
+    #: DGN core config YAML of the DGN agents ("" = the shipped config/dgn.yaml); relative
+    #: paths are relative to the working directory
+    dgn_config: str = ""
 
     def validate(self, where: str) -> None:
         _at_least(where, "workers", self.workers, 1)
@@ -137,6 +143,8 @@ class EvaluationConfig:
                                  f"{', '.join(PERCEPTION_MODES)}, got {self.perception!r}")
         if not self.agents:
             raise SimConfigError(f"{where}.agents: must name at least one agent")
+        if self.dgn_config and not Path(self.dgn_config).is_file():
+            raise SimConfigError(f"{where}.dgn_config: {self.dgn_config} does not exist")
 
 
 @dataclass(frozen=True)
@@ -174,6 +182,10 @@ def _coerce(where: str, key: str, ftype: Any, value: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SimConfigError(f"{where}.{key}: expected a number, got {value!r}")
         return float(value)
+    if type_name in ("bool",):
+        if not isinstance(value, bool):
+            raise SimConfigError(f"{where}.{key}: expected true or false, got {value!r}")
+        return value
     if type_name in ("str",):
         if not isinstance(value, str):
             raise SimConfigError(f"{where}.{key}: expected a string, got {value!r}")

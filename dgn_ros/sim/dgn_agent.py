@@ -19,6 +19,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 
+import numpy as np
+
+from dgn_ros.core.appearance import colour_histogram
 from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.decision import GoalDescription
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
@@ -68,24 +71,29 @@ def goal_category(frame: Frame, perception) -> str | None:
     return det.category if det is not None else None
 
 
-def goal_description(frame: Frame | None, perception, fallback_category: str,
-                     min_keypoints: int = 1) -> GoalDescription:
+def goal_description(frame: Frame, perception, min_keypoints: int = 1
+                     ) -> GoalDescription | None:
     """What the navigator looks for: the goal image's category and F_int (Sec. III-A.1).
 
     F_int is the keypoints of the goal image inside the goal detection's mask (box in onnx
     mode), from the perception's extractor. A goal with fewer than ``min_keypoints`` (the
     decision's ``goal_min_matches``) could never be confirmed by matching, so it is described
     by its category alone - the category-only behaviour, not a goal that can never be reached.
+    None when the perception recognises nothing in the goal image: the agent then knows no
+    goal (it never falls back to the episode's true category, which would leak ground truth
+    into the onnx and noisy modes).
     """
-    det = goal_detection(frame, perception) if frame is not None else None
-    category = det.category if det is not None else fallback_category
+    det = goal_detection(frame, perception)
+    if det is None:
+        return None
+    category = det.category
+    appearance = (colour_histogram(frame.rgb, det.mask, det.bbox)
+                  if perception.config.appearance else np.zeros(0, np.float32))
     extractor = getattr(perception, "extractor", None)
-    if det is None or extractor is None:
-        return GoalDescription(category)
-    kps = keypoints_of(frame, det, extractor)
-    if len(kps) < min_keypoints:
-        return GoalDescription(category)
-    return GoalDescription(category, kps.points, kps.descriptors)
+    kps = keypoints_of(frame, det, extractor) if extractor is not None else None
+    if kps is None or len(kps) < min_keypoints:
+        return GoalDescription(category, appearance=appearance)
+    return GoalDescription(category, kps.points, kps.descriptors, appearance)
 
 
 _MIN_GOAL_PIXELS = 20
@@ -94,26 +102,37 @@ _MIN_GOAL_PIXELS = 20
 class DGNAgent:
     needs_frames = True
 
-    def __init__(self, perception, variant: str, sim_step_m: float, sim_rotate_deg: float):
+    def __init__(self, perception, variant: str, sim_step_m: float, sim_rotate_deg: float,
+                 dgn_config: str = ""):
         overrides = {"navigator": VARIANTS[variant],
                      "planning": {"move_step_m": sim_step_m, "rotate_step_deg": sim_rotate_deg}}
-        cfg = load_dgn_config(overrides=overrides)
+        cfg = load_dgn_config(dgn_config or None, overrides=overrides)
         # each agent gets a private copy of the EKG: online updates stay within one run
         self.navigator = Navigator(cfg, ExternalKnowledgeGraph.from_dict(_shared_ekg().to_dict()))
         self.perception = perception
 
     def reset(self, episode: Episode, goal_frame: Frame | None) -> None:
+        assert goal_frame is not None
         self.navigator.reset()
-        self.goal = goal_description(goal_frame, self.perception, episode.target_category,
+        self.goal = goal_description(goal_frame, self.perception,
                                      self.navigator.cfg.decision.goal_min_matches)
+        if self.goal is None:
+            # nothing recognised in the goal image: the episode ends at once, unsuccessful
+            self.goal_category = ""
+            self.failure = "goal image: the perception recognised no object in it"
+            return
+        self.failure = ""
         self.navigator.set_goal(self.goal)
         self.goal_category = self.navigator.goal.category  # recorded with the result
 
     def act(self, frame: Frame | None) -> str:
         assert frame is not None
+        if self.goal is None:
+            return "Done"
         obs = to_observations(frame, self.perception.detect(frame),
                               getattr(self.perception, "extractor", None),
-                              self.perception.config.max_depth_m)
+                              self.perception.config.max_depth_m,
+                              self.perception.config.appearance)
         return self.navigator.step(obs, frame.depth_m, frame.K, frame.T_map_camera,
                                    frame.robot_pose, frame.stamp)
 
@@ -121,5 +140,6 @@ class DGNAgent:
 def register(register_agent: Callable) -> list[str]:
     for name in VARIANTS:
         register_agent(name, lambda ctx, name=name: DGNAgent(
-            ctx.perception, name, ctx.config.simulator.step_m, ctx.config.simulator.rotate_deg))
+            ctx.perception, name, ctx.config.simulator.step_m, ctx.config.simulator.rotate_deg,
+            ctx.config.evaluation.dgn_config))
     return list(VARIANTS)

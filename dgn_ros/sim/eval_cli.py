@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
+import json
 import multiprocessing as mp
 import sys
 import time
@@ -45,6 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--perception", choices=PERCEPTION_MODES, default=None,
                    help="gt (ground-truth masks), noisy, or onnx (detector on the RGB image)")
+    p.add_argument("--dgn-config", default=None,
+                   help="DGN core config YAML for the dgn agents (default config/dgn.yaml)")
     p.add_argument("--keypoints", choices=KEYPOINT_BACKENDS, default=None,
                    help="F_int extractor for observations and the goal (none: category only)")
     p.add_argument("--seed", type=int, default=None)
@@ -92,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.episodes_per_house is not None:
             config = with_overrides(config, "episodes", episodes_per_house=args.episodes_per_house)
         overrides = {k: v for k, v in (("workers", args.workers), ("perception", args.perception),
-                                       ("pictures", args.pictures)) if v is not None}
+                                       ("pictures", args.pictures),
+                                       ("dgn_config", args.dgn_config)) if v is not None}
         if args.agents:
             overrides["agents"] = [a.strip() for a in args.agents.split(",") if a.strip()]
         if overrides:
@@ -141,8 +146,15 @@ def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header:
     episodes = [ep for o in outcomes for ep in o.episodes]
     results = [r for o in outcomes for r in o.results]
     skipped = [o.skipped for o in outcomes if o.skipped]
+    from dgn_ros.core.config import load_config as load_dgn_config
+
+    # the DGN agents' core config, resolved, so that a run records everything it depended on
+    dgn = dataclasses.asdict(load_dgn_config(config.evaluation.dgn_config or None))
+    dgn_digest = hashlib.sha256(json.dumps(dgn, sort_keys=True, default=str).encode()
+                                ).hexdigest()[:16]
     run_header = {"houses": Path(args.houses).name, "seed": config.episodes.seed,
-                  "config_digest": config.digest(), "config": config.to_dict()}
+                  "config_digest": f"{config.digest()}+dgn:{dgn_digest}",
+                  "config": config.to_dict(), "dgn_config": dgn}
     if not args.episodes_file:
         save_episodes(out / "episodes.json", episodes, run_header)
     for r in results:

@@ -105,7 +105,7 @@ def run_episode(sim: HouseSimulator, episode: Episode, agent: Any, agent_name: s
         shortest_path_length=episode.shortest_path_length, called_done=called_done,
         final_distance=float(dist), decision_ms_mean=float(ms.mean()),
         decision_ms_p95=float(np.percentile(ms, 95)), collisions=collisions,
-        trajectory=trajectory, actions=actions,
+        trajectory=trajectory, actions=actions, error=str(getattr(agent, "failure", "") or ""),
         goal_category=str(getattr(agent, "goal_category", "") or ""))
 
 
@@ -229,6 +229,9 @@ class AgentSummary:
     spl: float  # percent
     mean_steps: float
     decision_ms: float  # mean over all steps of all episodes
+    #: percent of episodes whose goal image was recognised as the target's category; None
+    #: for agents that never look at the goal image (oracle, random)
+    goal_recognised: float | None = None
 
 
 def summarise(results: list[EpisodeResult]) -> list[AgentSummary]:
@@ -244,7 +247,11 @@ def summarise(results: list[EpisodeResult]) -> list[AgentSummary]:
             success_rate=100.0 * float(np.mean([r.success for r in rs])),
             spl=100.0 * float(np.mean([r.spl for r in rs])),
             mean_steps=float(np.mean([r.steps for r in rs])),
-            decision_ms=float(np.sum(ms * steps) / max(1.0, steps.sum()))))
+            decision_ms=float(np.sum(ms * steps) / max(1.0, steps.sum())),
+            goal_recognised=(100.0 * float(np.mean([r.goal_category == r.target_category
+                                                    for r in rs]))
+                             if any(r.goal_category or r.error.startswith("goal image")
+                                    for r in rs) else None)))
     return out
 
 
@@ -258,19 +265,21 @@ def markdown_table(summaries: list[AgentSummary], skipped: list[str], header: di
         f"Episodes: {header.get('episodes', 0)} in {header.get('houses_used', 0)} houses; "
         f"skipped houses: {len(skipped)}; perception: {header.get('perception', '')}; "
         f"seed {header.get('seed', '')}; config {header.get('config_digest', '')}.", "",
-        "| Method | SR (%) | SPL (%) | Mean steps | Decision (ms/step) | Episodes "
-        "| Paper SR | Paper SPL |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| Method | SR (%) | SPL (%) | Mean steps | Decision (ms/step) | Goal recognised (%) "
+        "| Episodes | Paper SR | Paper SPL |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for s in summaries:
         paper = PAPER_RESULTS.get(s.agent)
         psr, pspl = (f"{paper[0]:.1f}", f"{paper[1]:.1f}") if paper else ("–", "–")
+        goal = "–" if s.goal_recognised is None else f"{s.goal_recognised:.1f}"
         lines.append(f"| {s.agent} | {s.success_rate:.1f} | {s.spl:.1f} | {s.mean_steps:.1f} | "
-                     f"{s.decision_ms:.3f} | {s.episodes} | {psr} | {pspl} |")
+                     f"{s.decision_ms:.3f} | {goal} | {s.episodes} | {psr} | {pspl} |")
     lines += ["", "Paper numbers: ProcTHOR-10K in AI2-THOR (Unity renderer, paper Tables II–III). "
               "Ours: MuJoCo boxes with synthetic textures — the renderer and the houses differ, "
               "so compare trends, not digits. The oracle row checks the harness (SPL must be "
-              "≈ 100)."]
+              "≈ 100). Goal recognised: the goal image was described as the target's category "
+              "(an agent that recognised nothing ends its episode at once, unsuccessful)."]
     if skipped:
         lines += ["", "## Skipped houses", ""] + [f"- {s.splitlines()[0]}" for s in skipped]
     return "\n".join(lines) + "\n"

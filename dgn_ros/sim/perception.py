@@ -14,6 +14,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from dgn_ros.core.appearance import colour_histogram
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
 from dgn_ros.perception.backprojection import (CameraIntrinsics, backproject as backproject_pixel,
@@ -142,10 +143,12 @@ def observation_position(frame: Frame, det: Detection, max_depth_m: float = 10.0
 
 def to_observations(frame: Frame, detections: list[Detection],
                     extractor: KeypointExtractor | None = None,
-                    max_depth_m: float = 10.0) -> list[InstanceObservation]:
+                    max_depth_m: float = 10.0, appearance: bool = False
+                    ) -> list[InstanceObservation]:
     """Lift detections to :class:`InstanceObservation` (centre from depth, see
     :func:`observation_position`). With an extractor, each observation's F_int is the frame's
-    keypoints inside its box and mask (extracted once per frame); without, they stay empty."""
+    keypoints inside its box and mask (extracted once per frame); without, they stay empty.
+    With ``appearance``, each carries the colour histogram of its mask (box in onnx mode)."""
     kps = extractor.extract(frame.rgb) if extractor is not None and detections else None
     out = []
     for det in detections:
@@ -158,6 +161,8 @@ def to_observations(frame: Frame, detections: list[Detection],
         if kps is not None:
             inside = kps.inside(det.bbox, det.mask)
             ob.keypoints, ob.descriptors = inside.points, inside.descriptors
+        if appearance:
+            ob.appearance = colour_histogram(frame.rgb, det.mask, det.bbox)
         out.append(ob)
     return out
 

@@ -144,3 +144,23 @@ def test_path_to_poses():
     poses = path_to_poses(np.array([(0, 0), (1, 0), (2, 0), (2, 1)]))
     assert [p[:2] for p in poses] == [(0, 0), (2, 0), (2, 1)]
     assert poses[0][2] == pytest.approx(0.0) and poses[1][2] == pytest.approx(math.pi / 2)
+
+
+def test_reachable_from_is_what_astar_can_reach():
+    from dgn_ros.core.occupancy import reachable_from
+
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        blocked = rng.random((14, 17)) < 0.35
+        start = (int(rng.integers(14)), int(rng.integers(17)))
+        blocked[start] = False
+        reach = reachable_from(blocked, start)
+        for r in range(14):
+            for c in range(17):
+                if blocked[r, c]:
+                    assert not reach[r, c]
+                    continue
+                path, _ = astar(blocked, start, (r, c), allow_blocked_start=False)
+                assert (path is not None) == bool(reach[r, c]), (start, (r, c))
+    assert reachable_from(np.ones((3, 3), bool), (1, 1)) is None
+    assert reachable_from(np.zeros((3, 3), bool), (5, 1)) is None

@@ -258,3 +258,71 @@ def test_navigator_variants_run(ekg, over):
     nav = _room_navigator(ekg, **over)
     pose, t = _run(nav, objs, steps=150)
     assert t <= 150
+
+
+def _run_with_camera(nav, objs, steps=60, view=3.0, hfov_deg=90.0):
+    """Like _run, but an object is seen only within the camera's field of view."""
+    pose, actions = (0.0, 0.0, 0.0), []
+    for t in range(steps):
+        _sense(nav.grid, pose, view)
+        vis = []
+        for c, p in objs:
+            bearing = math.atan2(p[1] - pose[1], p[0] - pose[0]) - pose[2]
+            bearing = math.atan2(math.sin(bearing), math.cos(bearing))
+            if (math.hypot(p[0] - pose[0], p[1] - pose[1]) < view
+                    and abs(bearing) <= math.radians(hfov_deg / 2)):
+                vis.append(ob(c, p))
+        a = nav.step(vis, None, None, None, pose, stamp=float(t))
+        actions.append(a)
+        if a == "Done":
+            break
+        pose = apply_action(pose, a)
+    return pose, actions
+
+
+def test_scan_at_start_finds_a_goal_behind_the_robot(ekg):
+    behind = [("Pillow", (-2.0, 0.0, 0.6))]
+    nav = _room_navigator(ekg)  # scan_at_start is the default
+    pose, actions = _run_with_camera(nav, behind)
+    # two quarter turns bring the pillow into view; the scan stops there and the robot goes
+    assert actions[:2] == ["RotateLeft", "RotateLeft"] and actions[2] != "RotateLeft"
+    assert actions[-1] == "Done" and math.hypot(pose[0] + 2.0, pose[1]) <= 1.0
+    # nothing in view: the scan is a full circle (3 more quarter turns), then a decision
+    nav = _room_navigator(ekg)
+    _, actions = _run_with_camera(nav, [], steps=4)
+    assert actions[:3] == ["RotateLeft"] * 3 and actions[3] != "RotateLeft"
+    # a goal in view at the start: no scan at all
+    nav = _room_navigator(ekg)
+    _, actions = _run_with_camera(nav, [("Pillow", (2.0, 0.0, 0.6))])
+    assert actions[0] != "RotateLeft" and actions[-1] == "Done"
+    # switched off: the robot decides at once, without the goal, so it never turns round
+    nav = _room_navigator(ekg, **{"navigator.scan_at_start": False})
+    _, actions = _run_with_camera(nav, behind, steps=3)
+    assert actions[:2] != ["RotateLeft", "RotateLeft"]
+
+
+def test_exploration_skips_frontiers_the_robot_cannot_reach(shipped_ekg):
+    from dgn_ros.core.decision import explore_nearest_frontier
+    from dgn_ros.core.occupancy import reachable_from
+
+    # free floor on both sides of a wall at x = 1; unknown beyond x = 1.9 (east, 1 m away
+    # behind the wall) and beyond x = -2.9 (west, 2.9 m away, reachable)
+    grid = OccupancyGrid(0.1, (-4.0, -2.0), (40, 80))
+    xs, ys = np.meshgrid(np.arange(-2.95, 1.95, 0.05), np.arange(-1.95, 1.95, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    wall = np.stack([np.full(80, 1.0), np.linspace(-1.95, 1.95, 80)], 1)
+    sides = np.concatenate([np.stack([np.linspace(-2.95, 1.95, 99), np.full(99, y)], 1)
+                            for y in (-1.95, 1.95)])  # the grid's edges: a closed corridor
+    for _ in range(5):
+        grid.mark_obstacles(np.concatenate([wall, sides]))
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    robot = (0.0, 0.0)
+    blind = DecisionContext(ikg, GoalDescription("Pillow"), lambda c: 0.0, robot, grid,
+                            DecisionConfig(), MutualNearestNeighbourMatcher())
+    assert explore_nearest_frontier(blind).target_xy[0] > 1.0   # behind the wall
+    seeing = DecisionContext(ikg, GoalDescription("Pillow"), lambda c: 0.0, robot, grid,
+                             DecisionConfig(), MutualNearestNeighbourMatcher(),
+                             reachable=lambda: reachable_from(grid.occupied(),
+                                                              grid.world_to_cell(*robot)))
+    d = explore_nearest_frontier(seeing)
+    assert d.kind == "explore" and d.target_xy[0] < -2.5      # the reachable west edge

@@ -6,16 +6,15 @@ budget (the in-process run takes about 2 s; the graph about a minute). The in-pr
 ``run_house`` with the ``dgn`` agent and ground-truth perception (what ``dgn-eval --agents dgn``
 runs); the graph side is ``dgn-launch launch_scripts/sim.yaml`` (detector ground_truth), and
 for each episode ``sim/load_episode`` then the ``navigate_to_image`` action with the returned
-goal image (the decision node's ``goal_category`` set to the episode's target first: that is
-the harness's fallback when the goal image names no category); success = the decision node
-said Done and the final odometry pose lies within the
-episode's success distance of the target (the harness's rule).
+goal image, described by perception_node (neither side is told the episode's target category);
+success = the decision node said Done and the final odometry pose lies within the episode's
+success distance of the target (the harness's rule).
 
 Tolerance: SR equal within 1 episode of 3. The decision logic is the same Navigator object,
 the goal-image rule is the same function (dgn_ros.perception.goal.choose_goal) and both see
 the same vocabulary and 30-pixel visibility threshold, but the inputs are not bit-identical:
-the graph's observations come from perception_node's pipeline (its own 3-D lifting, and
-keypoints the harness does not compute), and depth travels as 16UC1 millimetres instead of
+the graph's observations come from perception_node's pipeline (its own 3-D lifting; no
+keypoints on either side: sim.yaml's ``keypoints`` is none like the harness), and depth travels as 16UC1 millimetres instead of
 float metres. A small difference in an instance position can change one decision and with it
 one episode's outcome; a systematic fault (wrong frames, stale poses, a broken loop) changes
 more than one. (Measured on this machine: all 3 episodes agree, steps 31/31, 54/54, 10/12.)
@@ -56,8 +55,6 @@ def test_graph_success_rate_matches_in_process(in_process, procs, ros_env, clien
     from rclpy.action import ActionClient
 
     from action_msgs.msg import GoalStatus
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
 
     from dgn_interfaces.action import NavigateToImage
     from dgn_interfaces.srv import LoadEpisode
@@ -88,8 +85,6 @@ def test_graph_success_rate_matches_in_process(in_process, procs, ros_env, clien
     action = ActionClient(node, NavigateToImage, "navigate_to_image")
     assert action.wait_for_server(timeout_sec=60)
 
-    set_params = node.create_client(SetParameters, "decision_node/set_parameters")
-    assert set_params.wait_for_service(timeout_sec=30)
     # every consumer of the camera topics has been discovered (the simulator publishes one
     # frame per load/action: a frame sent before discovery finished would be lost)
     wait_until(lambda: node.count_subscribers("camera/camera/color/image_raw") >= 1 and
@@ -100,12 +95,6 @@ def test_graph_success_rate_matches_in_process(in_process, procs, ros_env, clien
 
     rows = []
     for i, ep in enumerate(out.episodes):
-        # the harness falls back to the episode's target category when the goal image
-        # names none (dgn_agent.DGNAgent.reset); the graph's fallback is this parameter
-        r = wait_future(set_params.call_async(SetParameters.Request(parameters=[Parameter(
-            name="goal_category", value=ParameterValue(
-                type=ParameterType.PARAMETER_STRING, string_value=ep.target_category))])), 20)
-        assert r.results[0].successful
         resp = wait_future(load.call_async(LoadEpisode.Request(
             episodes_file=str(episodes_file), episode_index=i)), 60)
         assert resp.success, resp.message

@@ -185,3 +185,17 @@ def test_depth_grid_feeds_eq3_obstacles_markers_and_diagnostics(tmp_path, ros_en
     m = peer(ros_env, "markers")
     assert m["namespaces"] == ["edges", "instances", "labels"], m
     assert m["texts"] == ["Chair#0 (1)", "Sofa#1 (1)"] and m["line_points"] == 2, m
+
+
+def test_observation_message_keeps_the_colour_histogram():
+    import numpy as np
+
+    from dgn_interfaces.msg import InstanceObservation
+
+    from dgn_ros.nodes.ikg_node import observation_from_msg
+
+    m = InstanceObservation(category="Sofa", score=0.9, bbox=[0.0, 0.0, 4.0, 4.0])
+    m.appearance = [1.0, 0.0, 5.0]
+    ob = observation_from_msg(m, 2.5)
+    assert ob.stamp == 2.5 and list(ob.appearance) == [1.0, 0.0, 5.0]
+    assert ob.appearance.dtype == np.float32

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from dgn_ros.core.appearance import HISTOGRAM_SIZE
 from dgn_ros.sim.episodes import load_episodes
 from dgn_ros.sim.house import load_houses
 from ros_procs import tool
@@ -58,6 +59,8 @@ def test_ground_truth_observations_from_sim_and_goal_description(ros_env, procs,
             assert o.detector_label == "" and o.score == 1.0
             assert len(o.f_ext) == n_cats and len(o.keypoints) % 2 == 0
             assert len(o.descriptors) == o.descriptor_size * len(o.keypoints) // 2
+            # the colour histogram of the instance's mask: one count per mask pixel
+            assert len(o.appearance) == HISTOGRAM_SIZE and sum(o.appearance) >= 30
             assert stamp_to_ns(o.stamp) == stamp_to_ns(array.header.stamp)
             inst = objects[o.instance_hint]
             # the visible surface lies within the object's box (+ margin) around its centre
@@ -86,6 +89,7 @@ def test_ground_truth_observations_from_sim_and_goal_description(ros_env, procs,
     x0, y0, x1, y1 = ans.bbox
     assert 0 <= x0 < x1 <= WIDTH and 0 <= y0 < y1 <= HEIGHT and ans.score == 1.0
     assert len(ans.descriptors) == ans.descriptor_size * len(ans.keypoints) // 2
+    assert len(ans.appearance) == HISTOGRAM_SIZE and sum(ans.appearance) >= 30
     assert perception.popen.poll() is None and sim.popen.poll() is None
 
 

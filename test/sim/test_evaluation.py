@@ -115,3 +115,44 @@ def test_dgn_agents_run_on_the_core_navigator():
     r = out.results[0]
     assert not r.error and set(r.actions) <= set(ACTIONS) and 0 < len(r.actions) <= 60
     assert 0.0 <= r.spl <= 1.0 and r.decision_ms_mean > 0.0
+
+
+def test_goal_image_with_nothing_recognised_fails_without_ground_truth():
+    # the perception reports nothing below 10^6 pixels, so the goal image shows no object: the
+    # agent must not fall back to the episode's true category; it ends at once, unsuccessful
+    from dgn_ros.sim.agents import register_dgn_agents
+
+    register_dgn_agents()
+    houses = str(data_dir() / "houses" / "single-room.jsonl.gz")
+    base = {"simulator": {"width": 64, "height": 48},
+            "episodes": {"episodes_per_house": 1, "min_goal_pixels": 10, "max_steps": 60}}
+    episodes = run_house(HouseJob(houses, 0, [], config_from_dict(base), count=1)).episodes
+    blind = config_from_dict({**base, "perception": {"min_pixels": 1_000_000}})
+    out = run_house(HouseJob(houses, 0, ["dgn"], blind, episodes=episodes))
+    r, = out.results
+    assert not r.success and r.actions == ["Done"] and r.goal_category == ""
+    assert r.error == "goal image: the perception recognised no object in it"
+    s, = summarise(out.results)
+    assert s.goal_recognised == 0.0 and s.success_rate == 0.0
+    seen = run_house(HouseJob(houses, 0, ["dgn"], config_from_dict(base), episodes=episodes))
+    assert summarise(seen.results)[0].goal_recognised == 100.0
+
+
+def test_cli_dgn_config_is_checked_and_recorded(tmp_path, capsys):
+    code = eval_cli.main(["--agents", "dgn", "--dgn-config", str(tmp_path / "none.yaml"),
+                          "--out", str(tmp_path), "--no-progress"])
+    assert code == 2 and "evaluation.dgn_config" in capsys.readouterr().err
+    # a DGN config of its own: the run records it (resolved) and its digest
+    dgn = tmp_path / "dgn.yaml"
+    dgn.write_text("navigator: {scan_at_start: false}\n")
+    cfg = tmp_path / "sim.yaml"
+    cfg.write_text("simulator: {width: 64, height: 48}\n"
+                   "episodes: {episodes_per_house: 1, min_goal_pixels: 10, max_steps: 20}\n")
+    houses = str(data_dir() / "houses" / "single-room.jsonl.gz")
+    out = tmp_path / "out"
+    assert eval_cli.main(["--houses", houses, "--max-houses", "1", "--config", str(cfg),
+                          "--agents", "dgn", "--dgn-config", str(dgn), "--workers", "1",
+                          "--out", str(out), "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["dgn_config"]["navigator"]["scan_at_start"] is False
+    assert "+dgn:" in summary["config_digest"]

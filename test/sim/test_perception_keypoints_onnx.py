@@ -76,7 +76,7 @@ def test_goal_description_carries_the_goal_instance_keypoints(two_chair_views):
     with HouseSimulator(parse_house(TWO_CHAIRS, 0, TEST_ASSETS),
                         SimulatorConfig(width=320, height=240)) as sim:
         sim.set_pose(2.5, 2.6, 0.0)
-        goal = goal_description(sim.render(), per, "Sofa", min_keypoints=8)
+        goal = goal_description(sim.render(), per, min_keypoints=8)
     assert goal.category == "Chair" and goal.descriptors.shape[0] >= 8
     matcher = MutualNearestNeighbourMatcher(load_dgn_config().matching.ratio)
     obs = {o.instance_hint: o for o in to_observations(frames[1], per.detect(frames[1]),
@@ -85,7 +85,7 @@ def test_goal_description_carries_the_goal_instance_keypoints(two_chair_views):
         len(matcher.match(goal.descriptors, obs[0].descriptors))
     # no extractor: category only
     none = GroundTruthPerception(per.instances, PerceptionConfig(keypoints="none"))
-    assert goal_description(frames[0], none, "Sofa").descriptors.size == 0
+    assert goal_description(frames[0], none).descriptors.size == 0
 
 
 def test_keypoint_and_perception_keys_are_validated():
@@ -116,19 +116,45 @@ def test_onnx_perception_detects_boxes_without_ground_truth():
         truth = [i.centre for i in sim.instances.values() if i.object_type == "Bed"]
         assert min(np.linalg.norm(np.asarray(c[:2]) - bed.position[:2]) for c in truth) < 1.5
         assert bed.keypoints.shape[0] > 0  # F_int inside the box
-        goal = goal_description(frame, per, "Sofa", min_keypoints=1)
+        goal = goal_description(frame, per, min_keypoints=1)
         assert goal.category == "Bed" and goal.descriptors.shape[0] > 0
 
 
 def test_onnx_mode_runs_one_episode_end_to_end():
-    houses = str(data_dir() / "houses" / "single-room.jsonl.gz")
-    cfg = config_from_dict({"simulator": {"width": 96, "height": 64},
-                            "episodes": {"episodes_per_house": 1, "min_goal_pixels": 10,
-                                         "max_steps": 30},
-                            "perception": {"keypoints": "orb"},
+    # dev house 0's bed episode (dev-0-4 at seed 0): NanoDet recognises the bed in its goal
+    # image (on most synthetic boxes it recognises nothing, and the agent then gives up at
+    # once: it never falls back to the episode's true category)
+    houses = str(data_dir() / "houses" / "dev.jsonl.gz")
+    cfg = config_from_dict({"episodes": {"max_steps": 30}, "perception": {"keypoints": "orb"},
                             "evaluation": {"perception": "onnx"}})
-    out = run_house(HouseJob(houses, 0, ["dgn"], cfg, count=1))
+    episodes = run_house(HouseJob(houses, 0, [], cfg, count=5)).episodes
+    bed = [ep for ep in episodes if ep.target_category == "Bed"]
+    assert bed, [ep.target_category for ep in episodes]
+    out = run_house(HouseJob(houses, 0, ["dgn"], cfg, episodes=bed[:1]))
     assert not out.skipped and len(out.results) == 1
     r = out.results[0]
-    assert not r.error and set(r.actions) <= set(ACTIONS) and 0 < len(r.actions) <= 30
+    assert not r.error and r.goal_category == "Bed"
+    assert set(r.actions) <= set(ACTIONS) and 0 < len(r.actions) <= 31
     assert 0.0 <= r.spl <= 1.0 and r.decision_ms_mean > 0.0
+
+
+def test_goal_appearance_tells_the_two_chairs_apart_from_a_new_viewpoint(two_chair_views):
+    from dgn_ros.core.appearance import appearance_similarity
+
+    per, _, _ = two_chair_views
+    with HouseSimulator(parse_house(TWO_CHAIRS, 0, TEST_ASSETS),
+                        SimulatorConfig(width=320, height=240)) as sim:
+        sim.set_pose(2.5, 2.6, 0.0)                  # the goal image: facing chair "b"
+        goal = goal_description(sim.render(), per)
+        sim.set_pose(5.5, 0.6, 2.4)                  # from behind them, diagonally, ~2 m off
+        frame = sim.render()
+        obs = {o.instance_hint: o for o in to_observations(frame, per.detect(frame), None,
+                                                           appearance=True)}
+    assert goal.appearance.size and set(obs) == {0, 1}
+    assert appearance_similarity(goal.appearance, obs[1].appearance) >= 0.5
+    assert appearance_similarity(goal.appearance, obs[0].appearance) < 0.5
+    off = GroundTruthPerception(per.instances, PerceptionConfig(appearance=False))
+    with HouseSimulator(parse_house(TWO_CHAIRS, 0, TEST_ASSETS),
+                        SimulatorConfig(width=320, height=240)) as sim:
+        sim.set_pose(2.5, 2.6, 0.0)
+        assert goal_description(sim.render(), off).appearance.size == 0

@@ -48,6 +48,7 @@ class InterfaceServer(Node):
         res.keypoints = [float(b) for b in req.image.data[:4]]
         res.descriptors = [float(b) / 2 for b in req.depth.data[:6]]
         res.descriptor_size = 3
+        res.appearance = [float(req.image.height), 0.5]
         return res
 
     def load(self, req, res):

@@ -1,0 +1,112 @@
+"""The colour-histogram appearance descriptor and how the IKG and the decision use it."""
+
+import numpy as np
+import pytest
+
+from dgn_ros.core.appearance import HISTOGRAM_SIZE, appearance_similarity, colour_histogram
+from dgn_ros.core.config import DecisionConfig, load_config
+from dgn_ros.core.decision import (DecisionContext, GoalDescription, PriorityRule,
+                                   goal_match_degrees)
+from dgn_ros.core.ikg import InternalKnowledgeGraph
+from dgn_ros.core.matching import MutualNearestNeighbourMatcher
+from dgn_ros.core.observation import InstanceObservation
+
+
+def _image(colour_left, colour_right, h=40, w=60):
+    img = np.zeros((h, w, 3), np.uint8)
+    img[:, : w // 2] = colour_left
+    img[:, w // 2:] = colour_right
+    return img
+
+
+def test_histogram_counts_pixels_of_the_mask_or_the_box():
+    img = _image((200, 30, 30), (30, 30, 200))
+    mask = np.zeros(img.shape[:2], bool)
+    mask[5:15, 2:12] = True                      # 100 red pixels
+    h = colour_histogram(img, mask)
+    assert h.shape == (HISTOGRAM_SIZE,) and h.dtype == np.float32 and h.sum() == 100
+    assert np.count_nonzero(h) == 1              # one colour: one bin
+    box = colour_histogram(img, None, (0.0, 0.0, 59.0, 39.0))
+    assert box.sum() == 40 * 60 and np.count_nonzero(box) == 2
+    assert colour_histogram(img, np.zeros(img.shape[:2], bool)).size == 0
+    assert colour_histogram(img).size == 0
+    with pytest.raises(ValueError, match="uint8"):
+        colour_histogram(img.astype(np.float32), mask)
+    with pytest.raises(ValueError, match="mask"):
+        colour_histogram(img, mask[:10])
+
+
+def test_similarity_is_the_bhattacharyya_coefficient():
+    red = colour_histogram(_image((200, 30, 30), (200, 30, 30)), None, (0, 0, 59, 39))
+    blue = colour_histogram(_image((30, 30, 200), (30, 30, 200)), None, (0, 0, 59, 39))
+    half = colour_histogram(_image((200, 30, 30), (30, 30, 200)), None, (0, 0, 59, 39))
+    assert appearance_similarity(red, red * 7) == pytest.approx(1.0)   # scale-free
+    assert appearance_similarity(red, blue) == pytest.approx(0.0)
+    assert appearance_similarity(red, half) == pytest.approx(np.sqrt(0.5))
+    assert appearance_similarity(red, np.zeros(0)) is None
+    assert appearance_similarity(red, np.ones(5)) is None
+
+
+def _ob(cat, xyz, app):
+    return InstanceObservation(cat, 1.0, (0, 0, 1, 1), np.asarray(xyz, float),
+                               appearance=np.asarray(app, np.float32))
+
+
+def test_ikg_adds_up_views_and_keeps_them_in_its_file(tmp_path):
+    a = np.zeros(HISTOGRAM_SIZE, np.float32)
+    a[3] = 100
+    b = np.zeros(HISTOGRAM_SIZE, np.float32)
+    b[5] = 20
+    ikg = InternalKnowledgeGraph(["Chair"])
+    nid, = ikg.add_observations([_ob("Chair", (1, 0, 0.4), a)])
+    assert ikg.add_observations([_ob("Chair", (1.05, 0, 0.4), b)]) == [nid]
+    assert np.array_equal(ikg.node(nid)["appearance"], a + b)   # the close view weighs most
+    ikg.save(tmp_path / "ikg.json")
+    back = InternalKnowledgeGraph.load(tmp_path / "ikg.json")
+    assert np.array_equal(back.node(nid)["appearance"], a + b)
+    # a file written before appearance existed still loads, with none
+    data = ikg.to_dict()
+    del data["nodes"][0]["appearance"]
+    old = InternalKnowledgeGraph.from_dict(data)
+    assert old.node(nid)["appearance"].size == 0
+
+
+def _two_sofas(goal_app, app_near, app_far):
+    ikg = InternalKnowledgeGraph(["Sofa", "Bed"])
+    ikg.add_observations([_ob("Sofa", (1.0, 0, 0.4), app_near),
+                          _ob("Sofa", (4.0, 0, 0.4), app_far)])
+    return ikg, GoalDescription("Sofa", appearance=goal_app)
+
+
+def test_goal_is_the_instance_that_looks_like_the_goal_image():
+    red, blue = np.zeros(HISTOGRAM_SIZE, np.float32), np.zeros(HISTOGRAM_SIZE, np.float32)
+    red[0], blue[100] = 50, 50
+    ikg, goal = _two_sofas(red, blue, red)      # the near sofa is blue, the goal red
+    ctx = DecisionContext(ikg, goal, lambda c: 0.5, (0.0, 0.0), None, DecisionConfig(),
+                          MutualNearestNeighbourMatcher())
+    m = goal_match_degrees(ctx)
+    assert m[0] == (pytest.approx(0.0), False) and m[1] == (pytest.approx(1.0), True)
+    d = PriorityRule().decide(ctx)
+    assert d.is_goal and d.node_id == 1 and "goal matched" in d.reason
+    # appearance switched off: the category decides, the nearer sofa is the goal
+    off = DecisionContext(ikg, goal, lambda c: 0.5, (0.0, 0.0), None,
+                          DecisionConfig(goal_min_appearance=0.0),
+                          MutualNearestNeighbourMatcher())
+    assert PriorityRule().decide(off).node_id == 0
+    # no sofa looks like the goal: both stay candidates to look at (not the goal) ...
+    ikg, goal = _two_sofas(red, blue, blue)
+    ctx = DecisionContext(ikg, goal, lambda c: 0.5, (0.0, 0.0), None, DecisionConfig(),
+                          MutualNearestNeighbourMatcher())
+    d = PriorityRule().decide(ctx)
+    assert d.kind == "instance" and not d.is_goal
+    # ... until nothing is left to look at: then the best guess is taken as the goal
+    for nid in ikg.node_ids:
+        ikg.mark_visited(nid)
+    d = PriorityRule().decide(ctx)
+    assert d.is_goal and "best unconfirmed goal candidate" in d.reason
+
+
+def test_goal_min_appearance_is_validated():
+    assert load_config().decision.goal_min_appearance == 0.5
+    with pytest.raises(Exception, match="goal_min_appearance"):
+        load_config(overrides={"decision.goal_min_appearance": 1.5})
