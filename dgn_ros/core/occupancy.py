@@ -199,21 +199,23 @@ class OccupancyGrid:
         self._apply(np.zeros(0, np.int64), self._flat(self.world_to_cells(xy)))
 
     def carve_cells(self, origin_cell: tuple[int, int], end_cells: np.ndarray) -> np.ndarray:
-        """Flat indices of the cells strictly between ``origin_cell`` and each end cell."""
+        """Flat indices of the cells the rays from ``origin_cell`` to the end cells cross,
+        the end cells themselves excluded (every ray's: a ray grazing another ray's obstacle
+        hit does not erase it). Bresenham lines drawn by OpenCV: about 1 us per ray."""
+        import cv2
+
         end = np.asarray(end_cells, dtype=np.int64).reshape(-1, 2)
         if end.size == 0:
             return np.zeros(0, np.int64)
-        o = np.asarray(origin_cell, dtype=np.float64) + 0.5
-        e = end.astype(np.float64) + 0.5
-        delta = e - o
-        length = np.abs(delta).max(axis=1)  # in cells, Chebyshev
-        n = int(np.ceil(length.max() * 2)) + 1
-        t = np.linspace(0.0, 1.0, n)
-        pts = o[None, None, :] + delta[:, None, :] * t[None, :, None]
-        cells = np.floor(pts).astype(np.int64)
-        keep = np.any(cells != end[:, None, :], axis=2)  # exclude the end cell itself
-        cells = cells[keep]
-        return self._flat(cells)
+        h, w = self.shape
+        canvas = np.zeros((h, w), np.uint8)
+        origin = (int(origin_cell[1]), int(origin_cell[0]))  # OpenCV points are (x=col, y=row)
+        line = cv2.line
+        for r, c in end.tolist():
+            line(canvas, origin, (c, r), 1, 1, cv2.LINE_8)
+        inside = (end[:, 0] >= 0) & (end[:, 0] < h) & (end[:, 1] >= 0) & (end[:, 1] < w)
+        canvas[end[inside, 0], end[inside, 1]] = 0
+        return np.flatnonzero(canvas).astype(np.int64)
 
     def integrate_depth(self, depth_m: np.ndarray, K: np.ndarray, T_map_camera: np.ndarray,
                         max_range: float | None = None, stride: int | None = None,
