@@ -28,8 +28,11 @@ class ConfigError(ValueError):
     """A configuration file or override is invalid; the message names the file and key."""
 
 
-def _range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-           hi_open: bool = False) -> dict[str, Any]:
+def value_range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+                hi_open: bool = False) -> dict[str, Any]:
+    """Field metadata: the allowed range of a numeric config key (checked by build_section).
+    Public, with nest_dotted, deep_merge and build_section, so that other config modules
+    (perception) validate their YAML the same way."""
     return {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
 
 
@@ -40,17 +43,17 @@ class EKGConfig:
     #: EKG file, relative to the config folder unless absolute.
     path: str = "ekg.json"
     #: Two objects of one room are "nearby" when their bounding boxes are at most this far apart.
-    neighbour_radius_m: float = field(default=1.5, metadata=_range(0.0, 20.0, lo_open=True))
+    neighbour_radius_m: float = field(default=1.5, metadata=value_range(0.0, 20.0, lo_open=True))
     #: Extra relation weight when one object sits in the other (``parentReceptacles``).
-    receptacle_weight: float = field(default=1.0, metadata=_range(0.0, 100.0))
+    receptacle_weight: float = field(default=1.0, metadata=value_range(0.0, 100.0))
     #: Pseudo-weight added to every category pair before normalising (unseen pairs stay > 0).
-    smoothing: float = field(default=0.01, metadata=_range(0.0, 100.0, lo_open=True))
+    smoothing: float = field(default=0.01, metadata=value_range(0.0, 100.0, lo_open=True))
     #: Object types left out of the graph (the floor is "near" everything).
     exclude_types: list[str] = field(default_factory=lambda: ["Floor"])
     #: Count relations between two different objects of the same category.
     include_self_pairs: bool = True
     #: Online update rate: P <- rate * P_ikg + (1 - rate) * P_old (authors: 0.3).
-    update_rate: float = field(default=0.3, metadata=_range(0.0, 1.0))
+    update_rate: float = field(default=0.3, metadata=value_range(0.0, 1.0))
     #: Update the EKG from the IKG when an episode ends (Navigator.finish_episode).
     online_update: bool = True
 
@@ -60,59 +63,59 @@ class IKGConfig:
     """Internal Knowledge Graph: features, association and reachability (Sec. III-A.1/2)."""
 
     #: Robot size S of Eq. 2; neighbours farther than 2 S do not count in F_ext.
-    robot_size_m: float = field(default=0.4, metadata=_range(0.0, 5.0, lo_open=True))
+    robot_size_m: float = field(default=0.4, metadata=value_range(0.0, 5.0, lo_open=True))
     #: A new observation is compared only with same-category nodes at most this far away.
-    position_gate_m: float = field(default=1.0, metadata=_range(0.0, lo_open=True))
+    position_gate_m: float = field(default=1.0, metadata=value_range(0.0, lo_open=True))
     #: Largest L2 distance of F_ext (metres, Eq. 1-2) for two observations of one instance.
-    fext_max_distance: float = field(default=1.5, metadata=_range(0.0))
+    fext_max_distance: float = field(default=1.5, metadata=value_range(0.0))
     #: Same-category observations this close to a node are that node whatever their keypoints
     #: say: keypoints change with the viewpoint (a chair seen from the side shares few with
     #: its front view), metric position does not. Keypoints decide beyond this radius.
-    merge_radius_m: float = field(default=0.35, metadata=_range(0.0))
+    merge_radius_m: float = field(default=0.35, metadata=value_range(0.0))
     #: Keypoint test (only when both sides carry keypoints): at least this many matches ...
-    min_keypoint_matches: int = field(default=8, metadata=_range(0))
+    min_keypoint_matches: int = field(default=8, metadata=value_range(0))
     #: ... and a match degree (matches / min(K_a, K_b)) of at least this.
-    min_match_degree: float = field(default=0.1, metadata=_range(0.0, 1.0))
+    min_match_degree: float = field(default=0.1, metadata=value_range(0.0, 1.0))
     #: Keypoints kept per node (memory bound); the first ones (perception sorts by score).
-    max_keypoints_per_node: int = field(default=128, metadata=_range(1))
+    max_keypoints_per_node: int = field(default=128, metadata=value_range(1))
     #: lambda of Eq. 3, the weight of obstacle coverage against distance.
-    reachability_lambda: float = field(default=0.6, metadata=_range(0.0, 1.0, lo_open=True,
+    reachability_lambda: float = field(default=0.6, metadata=value_range(0.0, 1.0, lo_open=True,
                                                                     hi_open=True))
     #: Instances farther apart than this are not connected.
-    max_edge_length_m: float = field(default=6.0, metadata=_range(0.0, lo_open=True))
+    max_edge_length_m: float = field(default=6.0, metadata=value_range(0.0, lo_open=True))
     #: Instances whose straight line is more obstacle than this fraction are not reachable.
-    max_obstacle_fraction: float = field(default=0.5, metadata=_range(0.0, 1.0))
+    max_obstacle_fraction: float = field(default=0.5, metadata=value_range(0.0, 1.0))
     #: Line samples this close to either instance are ignored (the object's own cells).
-    endpoint_clearance_m: float = field(default=0.3, metadata=_range(0.0))
+    endpoint_clearance_m: float = field(default=0.3, metadata=value_range(0.0))
     #: Edges of an updated node are recomputed only when it moved more than this.
-    edge_update_min_shift_m: float = field(default=0.25, metadata=_range(0.0))
+    edge_update_min_shift_m: float = field(default=0.25, metadata=value_range(0.0))
 
 
 @dataclass
 class MatchingConfig:
     """Default keypoint matcher: mutual nearest neighbour with Lowe's ratio test."""
 
-    ratio: float = field(default=0.8, metadata=_range(0.0, 1.0, lo_open=True))
+    ratio: float = field(default=0.8, metadata=value_range(0.0, 1.0, lo_open=True))
 
 
 @dataclass
 class GridConfig:
     """The coarse 2-D occupancy grid built from depth + pose."""
 
-    resolution_m: float = field(default=0.1, metadata=_range(0.01, 1.0))
+    resolution_m: float = field(default=0.1, metadata=value_range(0.01, 1.0))
     #: Points between these heights (map z, metres) are obstacles; below the lower one, floor.
-    obstacle_min_height_m: float = field(default=0.1, metadata=_range(-1.0, 5.0))
-    obstacle_max_height_m: float = field(default=1.5, metadata=_range(0.0, 10.0))
+    obstacle_min_height_m: float = field(default=0.1, metadata=value_range(-1.0, 5.0))
+    obstacle_max_height_m: float = field(default=1.5, metadata=value_range(0.0, 10.0))
     #: Depth beyond this is ignored (noise grows with range).
-    max_range_m: float = field(default=5.0, metadata=_range(0.1, 100.0))
+    max_range_m: float = field(default=5.0, metadata=value_range(0.1, 100.0))
     #: Every n-th pixel in both directions is used.
-    pixel_stride: int = field(default=4, metadata=_range(1, 64))
-    hit_log_odds: float = field(default=0.85, metadata=_range(0.0, 10.0, lo_open=True))
-    miss_log_odds: float = field(default=0.4, metadata=_range(0.0, 10.0, lo_open=True))
-    max_log_odds: float = field(default=3.5, metadata=_range(0.0, 100.0, lo_open=True))
+    pixel_stride: int = field(default=4, metadata=value_range(1, 64))
+    hit_log_odds: float = field(default=0.85, metadata=value_range(0.0, 10.0, lo_open=True))
+    miss_log_odds: float = field(default=0.4, metadata=value_range(0.0, 10.0, lo_open=True))
+    max_log_odds: float = field(default=3.5, metadata=value_range(0.0, 100.0, lo_open=True))
     #: Initial half extent around the first pose and the margin added when the map grows.
-    initial_half_extent_m: float = field(default=5.0, metadata=_range(0.5, 500.0))
-    grow_margin_m: float = field(default=2.0, metadata=_range(0.1, 100.0))
+    initial_half_extent_m: float = field(default=5.0, metadata=value_range(0.5, 500.0))
+    grow_margin_m: float = field(default=2.0, metadata=value_range(0.1, 100.0))
 
 
 @dataclass
@@ -122,20 +125,20 @@ class DecisionConfig:
     #: "priority" = Eq. 5 (default); "fallback" = the authors' code's fallback chain.
     rule: Literal["priority", "fallback"] = "priority"
     #: Candidate threshold: {v_i | P(c_i | c_target) > tau}.
-    tau: float = field(default=0.1, metadata=_range(0.0, 1.0, hi_open=True))
+    tau: float = field(default=0.1, metadata=value_range(0.0, 1.0, hi_open=True))
     #: Done when the matched goal instance is within this distance of the robot.
-    success_radius_m: float = field(default=1.0, metadata=_range(0.0, lo_open=True))
+    success_radius_m: float = field(default=1.0, metadata=value_range(0.0, lo_open=True))
     #: A goal-category instance is the goal when its keypoint match degree reaches this
     #: (the test is skipped when the goal image or the node has no keypoints).
-    goal_min_match_degree: float = field(default=0.2, metadata=_range(0.0, 1.0))
-    goal_min_matches: int = field(default=8, metadata=_range(0))
+    goal_min_match_degree: float = field(default=0.2, metadata=value_range(0.0, 1.0))
+    goal_min_matches: int = field(default=8, metadata=value_range(0))
     #: A goal-category instance is the goal when the Bhattacharyya coefficient of its colour
     #: histogram and the goal's reaches this (when both have one; 0: appearance is ignored).
-    goal_min_appearance: float = field(default=0.5, metadata=_range(0.0, 1.0))
+    goal_min_appearance: float = field(default=0.5, metadata=value_range(0.0, 1.0))
     #: A sub-target is marked visited once the robot is this close (or at its approach point).
-    visit_radius_m: float = field(default=1.0, metadata=_range(0.0, lo_open=True))
+    visit_radius_m: float = field(default=1.0, metadata=value_range(0.0, lo_open=True))
     #: Frontier clusters smaller than this many cells are ignored when exploring.
-    min_frontier_cells: int = field(default=3, metadata=_range(1))
+    min_frontier_cells: int = field(default=3, metadata=value_range(1))
     #: Seed of the random prompts of the w/o-EKG ablation.
     random_seed: int = 0
 
@@ -144,20 +147,20 @@ class DecisionConfig:
 class PlanningConfig:
     """A* on the grid and action compilation (Sec. III-C)."""
 
-    robot_radius_m: float = field(default=0.2, metadata=_range(0.0, 5.0))
+    robot_radius_m: float = field(default=0.2, metadata=value_range(0.0, 5.0))
     #: Plan to any free cell within this distance of an instance (objects are obstacles).
-    approach_radius_m: float = field(default=0.8, metadata=_range(0.0, lo_open=True))
+    approach_radius_m: float = field(default=0.8, metadata=value_range(0.0, lo_open=True))
     #: When nothing is free within the approach radius, widen it up to this.
-    max_approach_radius_m: float = field(default=2.0, metadata=_range(0.0, lo_open=True))
+    max_approach_radius_m: float = field(default=2.0, metadata=value_range(0.0, lo_open=True))
     #: Treat never-observed cells as blocked (pessimistic) instead of free (optimistic).
     unknown_is_blocked: bool = False
-    move_step_m: float = field(default=0.25, metadata=_range(0.01, 5.0))
-    rotate_step_deg: float = field(default=90.0, metadata=_range(1.0, 180.0))
+    move_step_m: float = field(default=0.25, metadata=value_range(0.01, 5.0))
+    rotate_step_deg: float = field(default=90.0, metadata=value_range(1.0, 180.0))
     #: Use MoveLeft/MoveRight for sideways corrections (the robot still turns to face the
     #: path 1 m ahead); False: turn instead.
     allow_strafe: bool = True
     #: Upper bound on the actions compiled from one path.
-    max_actions: int = field(default=400, metadata=_range(1))
+    max_actions: int = field(default=400, metadata=value_range(1))
 
 
 @dataclass
@@ -210,18 +213,18 @@ def load_config(path: str | os.PathLike | None = None,
     path = Path(path) if path is not None else default_config_path()
     source = str(path)
     data = read_yaml_mapping(path, ConfigError, "config file")
-    merged = _deep_merge(data, _nest(overrides or {}, source="overrides"))
+    merged = deep_merge(data, nest_dotted(overrides or {}, source="overrides"))
     return config_from_dict(merged, source=source)
 
 
 def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> DGNConfig:
     """Build a :class:`DGNConfig` from a nested dict, validating every key."""
-    cfg = _build(DGNConfig, data, prefix="", source=source)
+    cfg = build_section(DGNConfig, data, prefix="", source=source)
     _cross_checks(cfg, source)
     return cfg
 
 
-def _nest(flat: dict[str, Any], source: str) -> dict[str, Any]:
+def nest_dotted(flat: dict[str, Any], source: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in flat.items():
         if not isinstance(key, str):
@@ -233,23 +236,23 @@ def _nest(flat: dict[str, Any], source: str) -> dict[str, Any]:
             if not isinstance(node, dict):
                 raise ConfigError(f"{source}: {key} conflicts with another override")
         if isinstance(value, dict) and isinstance(node.get(parts[-1]), dict):
-            node[parts[-1]] = _deep_merge(node[parts[-1]], value)
+            node[parts[-1]] = deep_merge(node[parts[-1]], value)
         else:
             node[parts[-1]] = value
     return out
 
 
-def _deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     out = dict(base)
     for key, value in extra.items():
         if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _deep_merge(out[key], value)
+            out[key] = deep_merge(out[key], value)
         else:
             out[key] = value
     return out
 
 
-def _build(cls: type, data: Any, prefix: str, source: str) -> Any:
+def build_section(cls: type, data: Any, prefix: str, source: str) -> Any:
     where = prefix.rstrip(".") or "<top level>"
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: {where} must be a mapping, got {type(data).__name__}")
@@ -264,7 +267,7 @@ def _build(cls: type, data: Any, prefix: str, source: str) -> Any:
         hint = hints[name]
         key = f"{prefix}{name}"
         if dataclasses.is_dataclass(hint):
-            kwargs[name] = _build(hint, value, prefix=f"{key}.", source=source)
+            kwargs[name] = build_section(hint, value, prefix=f"{key}.", source=source)
         else:
             kwargs[name] = _check_value(hint, value, key, source, fields[name].metadata)
     return cls(**kwargs)

@@ -11,8 +11,9 @@ so this cheap gate keeps the cost flat in the graph size); F_ext distance at mos
 ``ikg.fext_max_distance``; and, when both carry keypoints and the node is farther than
 ``ikg.merge_radius_m``, at least ``min_keypoint_matches`` matches with a match degree of at
 least ``min_match_degree`` (keypoints depend on the viewpoint, so within the merge radius the
-metric position decides; beyond it they tell two nearby instances of one category apart). Among the passing nodes the one
-with the smallest position + F_ext distance wins; within one frame the assignment is one-to-one.
+metric position decides; beyond it they tell two nearby instances of one category apart).
+Among the passing nodes the one with the smallest position + F_ext distance wins; within one
+frame the assignment is one-to-one.
 A matched node is updated (sigma + 1, sigma-weighted running means of position and F_ext, the
 larger keypoint set kept, the appearance histograms added up); otherwise a new node joins the
 graph, connected to every reachable instance.

@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 
-from dgn_ros.core.config import ConfigError, _build, _deep_merge, _nest, _range
+from dgn_ros.core.config import (ConfigError, build_section, deep_merge, nest_dotted,
+                                  value_range)
 from dgn_ros.core.yaml_io import read_yaml_mapping
 from dgn_ros.paths import config_dir
 
@@ -30,16 +31,16 @@ class DetectorConfig:
     #: One class name per line; None takes the fetched model's (or the ONNX metadata's).
     class_names: str | None = None
     #: Network input side in pixels (0: take the model's fixed size).
-    input_size: int = field(default=416, metadata=_range(0, 4096))
+    input_size: int = field(default=416, metadata=value_range(0, 4096))
     #: NanoDet-m scores of true indoor objects are mostly 0.3-0.7; at 0.25 false birds/cats creep in
-    score_threshold: float = field(default=0.3, metadata=_range(0.0, 1.0))
-    iou_threshold: float = field(default=0.45, metadata=_range(0.0, 1.0, lo_open=True))
-    max_detections: int = field(default=100, metadata=_range(1, 10000))
+    score_threshold: float = field(default=0.3, metadata=value_range(0.0, 1.0))
+    iou_threshold: float = field(default=0.45, metadata=value_range(0.0, 1.0, lo_open=True))
+    max_detections: int = field(default=100, metadata=value_range(1, 10000))
     #: Keep the aspect ratio (pad) instead of stretching; None: the backend's default.
     letterbox: bool | None = None
     #: ground_truth backend: an instance needs this many visible pixels (= config/sim.yaml
     #: perception.min_pixels, so that the nodes and the in-process harness see the same)
-    min_mask_pixels: int = field(default=30, metadata=_range(1, 10_000_000))
+    min_mask_pixels: int = field(default=30, metadata=value_range(1, 10_000_000))
 
 
 @dataclass
@@ -50,14 +51,14 @@ class KeypointConfig:
     #: goals, the simulator harness's default); saves the extractor's time per frame
     backend: Literal["xfeat", "orb", "akaze", "superpoint", "none"] = "xfeat"
     model: str | None = None
-    max_keypoints: int = field(default=2048, metadata=_range(1, 100_000))
+    max_keypoints: int = field(default=2048, metadata=value_range(1, 100_000))
 
 
 @dataclass
 class MatcherConfig:
     """Mutual-nearest-neighbour matcher with Lowe's ratio test."""
 
-    ratio: float = field(default=0.9, metadata=_range(0.0, 1.0, lo_open=True))
+    ratio: float = field(default=0.9, metadata=value_range(0.0, 1.0, lo_open=True))
 
 
 @dataclass
@@ -65,12 +66,12 @@ class DepthConfig:
     """How depth images are read and summarised per instance."""
 
     #: Metres per unit of a 16UC1 image (0.001: millimetres; TUM files: 0.0002).
-    mm_scale: float = field(default=0.001, metadata=_range(0.0, 1.0, lo_open=True))
-    min_m: float = field(default=0.1, metadata=_range(0.0, 100.0))
-    max_m: float = field(default=10.0, metadata=_range(0.0, 1000.0, lo_open=True))
+    mm_scale: float = field(default=0.001, metadata=value_range(0.0, 1.0, lo_open=True))
+    min_m: float = field(default=0.1, metadata=value_range(0.0, 100.0))
+    max_m: float = field(default=10.0, metadata=value_range(0.0, 1000.0, lo_open=True))
     #: Side of the central box region used for the median, relative to the box.
-    central_fraction: float = field(default=0.5, metadata=_range(0.0, 1.0, lo_open=True))
-    min_valid_pixels: int = field(default=10, metadata=_range(1, 10_000_000))
+    central_fraction: float = field(default=0.5, metadata=value_range(0.0, 1.0, lo_open=True))
+    min_valid_pixels: int = field(default=10, metadata=value_range(1, 10_000_000))
 
 
 @dataclass
@@ -82,9 +83,9 @@ class PerceptionConfig:
     matcher: MatcherConfig = field(default_factory=MatcherConfig)
     depth: DepthConfig = field(default_factory=DepthConfig)
     #: Robot size S of Eq. 1-2 (neighbours within 2 S count in F_ext), metres.
-    robot_size_m: float = field(default=0.2, metadata=_range(0.0, 10.0, lo_open=True))
+    robot_size_m: float = field(default=0.2, metadata=value_range(0.0, 10.0, lo_open=True))
     #: onnxruntime intra-op threads (0: all cores).
-    threads: int = field(default=0, metadata=_range(0, 256))
+    threads: int = field(default=0, metadata=value_range(0, 256))
     #: Colour histogram of every observation and of the goal (dgn_ros/core/appearance.py), so
     #: that the goal instance is told from other instances of its category.
     appearance: bool = True
@@ -96,8 +97,8 @@ def load_perception_config(path: str | os.PathLike | None = None,
     path = Path(path) if path is not None else config_dir() / DEFAULT_CONFIG_NAME
     source = str(path)
     data = read_yaml_mapping(path, ConfigError, "config file")
-    data = _deep_merge(data, _nest(overrides or {}, source="overrides"))
-    cfg = _build(PerceptionConfig, data, prefix="", source=source)
+    data = deep_merge(data, nest_dotted(overrides or {}, source="overrides"))
+    cfg = build_section(PerceptionConfig, data, prefix="", source=source)
     if cfg.depth.max_m <= cfg.depth.min_m:
         raise ConfigError(f"{source}: depth.max_m must exceed depth.min_m")
     return cfg
