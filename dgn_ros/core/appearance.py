@@ -4,8 +4,8 @@ Why, beside the paper's keypoints (F_int, Sec. III-A.1): the goal is an *instanc
 often holds several instances of the goal's category (78 of 118 dev episodes). Keypoint
 descriptors tell them apart only from similar viewpoints: the goal image is taken within 1 m,
 the robot meets the object from any side and distance, and then the matches collapse (on the
-simulator's per-asset textures ORB and XFeat confirm the goal instance in fewer than 1 in 5
-approach views). A hue/saturation/value histogram of the instance's pixels ignores geometry, so
+simulator's per-asset textures ORB and XFeat reach 8 matches with the goal image in 6-10 % of
+the approach views of the goal instance). A hue/saturation/value histogram of the instance's pixels ignores geometry, so
 it survives the change of viewpoint and scale: on the dev houses the Bhattacharyya coefficient
 between the goal image and an approach view is >= 0.5 for 87 % of the views of the goal
 instance and for 1 % of the views of another asset of its category. It cannot tell two copies
