@@ -87,6 +87,7 @@ class Navigator:
         """Forget the map and the IKG (a new episode / environment); the EKG is kept."""
         self.ikg = InternalKnowledgeGraph(self.ekg.categories, self.cfg.ikg, self.matcher)
         self.grid: OccupancyGrid | None = None
+        self._blocked_cache: tuple[OccupancyGrid, tuple, np.ndarray] | None = None
         self.excluded: set[int] = set()
         self.explored_xy: list[tuple[float, float]] = []
         self._state = _StepState()
@@ -183,6 +184,19 @@ class Navigator:
         unreachable and the episode ends in a premature Done.
         """
         assert self.grid is not None
+        # one step asks for this up to four times (path check, frontier reachability, A*):
+        # the map has not changed in between unless its version moved
+        key = (self.grid.version, None if around_xy is None else
+               (float(around_xy[0]), float(around_xy[1])))
+        cached = self._blocked_cache
+        if cached is not None and cached[0] is self.grid and cached[1] == key:
+            return cached[2]
+        blocked = self._compute_blocked(around_xy)
+        blocked.flags.writeable = False  # shared by the callers of this step
+        self._blocked_cache = (self.grid, key, blocked)
+        return blocked
+
+    def _compute_blocked(self, around_xy: tuple[float, float] | None) -> np.ndarray:
         p = self.cfg.planning
         blocked = self.grid.inflated(p.robot_radius_m, p.unknown_is_blocked)
         if around_xy is not None:
