@@ -62,7 +62,7 @@ def run_graph(detector: str, keypoints: str, episodes_file: Path, episodes, sim_
     import subprocess
 
     import rclpy
-    from rclpy.action import ActionClient
+    from dgn_ros.tools.action_client import LockedActionClient
     from rclpy.context import Context
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -115,7 +115,7 @@ def run_graph(detector: str, keypoints: str, episodes_file: Path, episodes, sim_
         wait_until(lambda: any("decision node ready" in ln for ln in lines) and
                    any("perception_node ready" in ln for ln in lines), 120, "graph ready")
         load = node.create_client(LoadEpisode, "sim/load_episode")
-        action = ActionClient(node, NavigateToImage, "navigate_to_image")
+        action = LockedActionClient(node, NavigateToImage, "navigate_to_image")
         if not (load.wait_for_service(timeout_sec=60) and action.wait_for_server(timeout_sec=60)):
             raise RuntimeError("sim_node / decision_node services not found")
         wait_until(lambda: node.count_subscribers("camera/camera/color/image_raw") >= 2 and

@@ -137,7 +137,7 @@ def _navigate(args, ep, outcome, episodes_file, env, graph, out: Path) -> int:
                 "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
         os.environ[key] = env[key]
     import rclpy
-    from rclpy.action import ActionClient
+    from dgn_ros.tools.action_client import LockedActionClient
     from rclpy.executors import MultiThreadedExecutor
 
     from dgn_interfaces.action import NavigateToImage
@@ -160,7 +160,7 @@ def _navigate(args, ep, outcome, episodes_file, env, graph, out: Path) -> int:
          yaw_from_quaternion(m.pose.pose.orientation))), 50)
     try:
         load = node.create_client(LoadEpisode, "sim/load_episode")
-        action = ActionClient(node, NavigateToImage, "navigate_to_image")
+        action = LockedActionClient(node, NavigateToImage, "navigate_to_image")
         alive = lambda: graph.poll() is None  # noqa: E731
         _wait(lambda: not alive() or (load.service_is_ready() and action.server_is_ready()),
               180, "the graph starting")

@@ -77,7 +77,7 @@ def navigate(args) -> int:
     if args.max_steps < 0:
         raise ToolError("--max-steps must be >= 0")
     import rclpy
-    from rclpy.action import ActionClient
+    from dgn_ros.tools.action_client import LockedActionClient
 
     from dgn_interfaces.action import NavigateToImage
     from dgn_ros.nodes.ros_conversions import array_to_image
@@ -85,7 +85,7 @@ def navigate(args) -> int:
     rclpy.init()
     node = rclpy.create_node("dgn_navigate")
     try:
-        client = ActionClient(node, NavigateToImage, args.action)
+        client = LockedActionClient(node, NavigateToImage, args.action)
         if not client.wait_for_server(timeout_sec=args.server_timeout):
             print(f"{PROG}: no action server '{args.action}' within {args.server_timeout} s",
                   file=sys.stderr, flush=True)

@@ -20,11 +20,11 @@ def start_decision(procs, ros_env, *params):
 
 
 def action_client(client_node):
-    from rclpy.action import ActionClient
+    from dgn_ros.tools.action_client import LockedActionClient
 
     from dgn_interfaces.action import NavigateToImage
 
-    client = ActionClient(client_node, NavigateToImage, "navigate_to_image")
+    client = LockedActionClient(client_node, NavigateToImage, "navigate_to_image")
     assert client.wait_for_server(timeout_sec=20.0)
     return client, NavigateToImage
 

@@ -52,7 +52,7 @@ def test_graph_success_rate_matches_in_process(in_process, procs, ros_env, clien
                                                tmp_path):
     import yaml
     from nav_msgs.msg import Odometry
-    from rclpy.action import ActionClient
+    from dgn_ros.tools.action_client import LockedActionClient
 
     from action_msgs.msg import GoalStatus
 
@@ -82,7 +82,7 @@ def test_graph_success_rate_matches_in_process(in_process, procs, ros_env, clien
          yaw_from_quaternion(m.pose.pose.orientation))), 10)
     load = node.create_client(LoadEpisode, "sim/load_episode")
     assert load.wait_for_service(timeout_sec=60)
-    action = ActionClient(node, NavigateToImage, "navigate_to_image")
+    action = LockedActionClient(node, NavigateToImage, "navigate_to_image")
     assert action.wait_for_server(timeout_sec=60)
 
     # every consumer of the camera topics has been discovered (the simulator publishes one
