@@ -11,7 +11,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMPS := $(VENV)/.stamps
-INTERFACE_FILES := $(shell find dgn_interfaces -type f -not -path '*/build/*')
+INTERFACE_FILES := $(shell find dgn_interfaces vendor -type f -not -path '*/build/*')
 PYTEST_ARGS ?=
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST

@@ -1,6 +1,7 @@
 """Per-step latency of the whole graph through DDS, and memory per node. Prints, asserts nothing.
 
-    taskset -c 0,1 python benchmarks/bench_graph.py [--detectors ground_truth,nanodet,nanodet+xfeat]
+    taskset -c 0,1 python benchmarks/bench_graph.py \
+        [--detectors ground_truth,nanodet,nanodet@320,nanodet@320+xfeat]
         [--width 320 --height 240] [--episodes 3] [--max-steps 60]
 
 For each perception backend: start ``launch_scripts/sim.yaml`` (separate processes, loopback
@@ -57,8 +58,9 @@ def wait_future(future, timeout: float):
     return future.result()
 
 
-def run_graph(detector: str, keypoints: str, episodes_file: Path, episodes, sim_params: Path,
-              domain: int, max_steps: int) -> tuple[list[float], dict[str, float], list[bool]]:
+def run_graph(detector: str, input_size: int, keypoints: str, episodes_file: Path, episodes,
+              sim_params: Path, domain: int, max_steps: int
+              ) -> tuple[list[float], dict[str, float], list[bool]]:
     import subprocess
 
     import rclpy
@@ -78,6 +80,7 @@ def run_graph(detector: str, keypoints: str, episodes_file: Path, episodes, sim_
     tmp = Path(tempfile.mkdtemp(prefix="bench_graph_"))
     proc = subprocess.Popen([str(BIN / "dgn-launch"), str(REPO / "launch_scripts" / "sim.yaml"),
                              f"detector:={detector}", f"keypoints:={keypoints}",
+                             f"detector_input_size:={input_size}",
                              f"sim_params:={sim_params}",
                              f"ikg_save_file:={tmp / 'ikg.json'}"], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -118,7 +121,11 @@ def run_graph(detector: str, keypoints: str, episodes_file: Path, episodes, sim_
         action = LockedActionClient(node, NavigateToImage, "navigate_to_image")
         if not (load.wait_for_service(timeout_sec=60) and action.wait_for_server(timeout_sec=60)):
             raise RuntimeError("sim_node / decision_node services not found")
+        # every consumer discovered: a frame sent before would be skipped ("missing
+        # camera_info") and cost the decision node observation_wait_s
         wait_until(lambda: node.count_subscribers("camera/camera/color/image_raw") >= 2 and
+                   node.count_subscribers("camera/camera/color/camera_info") >= 4 and
+                   node.count_subscribers("/tf") >= 3 and
                    node.count_subscribers("dgn/observations") >= 2, 60, "graph connected")
         for i, ep in enumerate(episodes):
             resp = wait_future(load.call_async(LoadEpisode.Request(
@@ -133,12 +140,18 @@ def run_graph(detector: str, keypoints: str, episodes_file: Path, episodes, sim_
         pids = {m.group(1): int(m.group(2)) for m in
                 (re.search(r"\[dgn-launch\] (\S+) started, pid (\d+)", ln) for ln in lines) if m}
         memory = {name: rss_mib(pid) for name, pid in pids.items()}
+        for ln in lines:
+            if re.search(r"\[dgn-launch\] \S+ (exited|respawned)", ln):
+                print(f"      {ln.strip()}")
         skipped = [m for m in (re.search(r"\[perception_node\].*frame (\d+\.\d+) skipped: (.*)",
                                          ln) for ln in lines) if m]
         skipped_ns = {int(round(float(m.group(1)) * 1e9)) for m in skipped}
         if skipped:
-            print(f"      perception_node skipped {len(skipped_ns)} frames, e.g. "
-                  f"{skipped[0].group(2)}")
+            from collections import Counter
+
+            why = Counter(m.group(2).split(":")[0] for m in skipped)
+            print(f"      perception_node skipped {len(skipped_ns)} frames: " +
+                  "; ".join(f"{n} x {reason}" for reason, n in why.most_common()))
     finally:
         ex.shutdown(timeout_sec=2)
         node.destroy_node()
@@ -160,8 +173,9 @@ def main(argv=None) -> None:
     from dgn_ros.sim.evaluation import HouseJob, run_house
 
     p = argparse.ArgumentParser()
-    p.add_argument("--detectors", default="ground_truth,nanodet,nanodet+xfeat",
-                   help="comma list of DETECTOR[+KEYPOINTS] (keypoints default none, as "
+    p.add_argument("--detectors", default="ground_truth,nanodet,nanodet@320,nanodet@320+xfeat",
+                   help="comma list of DETECTOR[@INPUT_SIZE][+KEYPOINTS] (input size default "
+                        "config/perception.yaml's, keypoints default none, as "
                         "launch_scripts/sim.yaml)")
     p.add_argument("--houses", default=str(data_dir() / "houses" / "single-room.jsonl.gz"))
     p.add_argument("--house-index", type=int, default=1)
@@ -193,10 +207,11 @@ def main(argv=None) -> None:
           f"p95 {np.max([r.decision_ms_p95 for r in out.results]):.1f} ms")
     for det in args.detectors.split(","):
         detector, _, keypoints = det.partition("+")
+        detector, _, size = detector.partition("@")
         try:
-            lat, skipped_ns, mem, succ = run_graph(detector, keypoints or "none", episodes_file,
-                                                   out.episodes, sim_params, args.domain_id,
-                                                   args.max_steps)
+            lat, skipped_ns, mem, succ = run_graph(detector, int(size or 0), keypoints or "none",
+                                                   episodes_file, out.episodes, sim_params,
+                                                   args.domain_id, args.max_steps)
         except RuntimeError as exc:
             print(f"  {det}: not measured ({exc})")
             continue

@@ -15,9 +15,15 @@
     wait_for_step_done: true    # simulator; false on a robot
     step_timeout_s: 30.0
     observation_wait_s: 2.0     # a frame perception skipped is decided on without detections
-    camera_height_m: 0.9        # extrinsics (for those frames): config/sim.yaml's camera
-    camera_pitch_deg: 0.0
-    camera_forward_m: 0.0
+    # poses of the frames perception skipped, and the path length:
+    pose_source: tf                 # tf: /tf + /tf_static | odom: odometry + camera_* below
+    map_frame: map                  # fixed frame of the outputs (the TF lookup target)
+    base_frame: base_link
+    camera_frame: ""                # empty: the frame_id of each image
+    max_pose_age_s: 0.25
+    camera_height_m: 0.9            # odom only: matches config/sim.yaml simulator.camera_height_m
+    camera_pitch_deg: 0.0           # odom only
+    camera_forward_m: 0.0           # odom only
     reliability: reliable
     depth_max_m: 20.0
     log_priors: true

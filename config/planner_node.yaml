@@ -2,12 +2,17 @@
 /**/planner_node:
   ros__parameters:
     dgn_config: ""              # empty: config/dgn.yaml (grid + planning sections)
-    camera_height_m: 0.9
-    camera_pitch_deg: 0.0
-    camera_forward_m: 0.0
     reliability: reliable
     depth_max_m: 20.0
+    pose_wait_s: 0.2
+    pose_source: tf                 # tf: /tf + /tf_static | odom: odometry + camera_* below
+    map_frame: map                  # fixed frame of the outputs (the TF lookup target)
+    base_frame: base_link
+    camera_frame: ""                # empty: the frame_id of each image
     max_pose_age_s: 0.5
+    camera_height_m: 0.9            # odom only: matches config/sim.yaml simulator.camera_height_m
+    camera_pitch_deg: 0.0           # odom only
+    camera_forward_m: 0.0           # odom only
     map_period_s: 1.0
     max_linear_speed: 0.3
     max_angular_speed: 1.0

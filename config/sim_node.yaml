@@ -17,3 +17,6 @@
     camera_frame: camera_color_optical_frame
     odom_frame: odom
     base_frame: base_link
+    map_frame: map                  # /tf_static: map -> odom (identity: the sim pose is truth)
+    camera_link_frame: camera_link  # /tf_static: base -> camera_link -> camera_frame
+    publish_tf: true                # /tf odom -> base with every frame

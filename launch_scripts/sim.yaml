@@ -9,6 +9,9 @@ name: sim
 description: Simulator, perception, IKG, EKG, decision and planner nodes over loopback DDS.
 arguments:
   detector: {default: ground_truth, description: "perception_node detector_backend"}
+  # network input side of an ONNX detector; 0: config/perception.yaml's (416). 320 suits the
+  # simulator's 320x240 frames (the fetched NanoDet-m exists at 416 and 320)
+  detector_input_size: {default: "0", description: "perception_node detector_input_size"}
   # none: category-only goals and no F_int, as the in-process harness (config/sim.yaml
   # perception.keypoints); xfeat/orb give observations and goal images keypoints
   keypoints: {default: none, description: "perception_node keypoint_backend"}
@@ -28,6 +31,7 @@ nodes:
     executable: perception_node
     parameters: ["$(find-pkg-share dgn_ros)/config/perception_node.yaml"]
     parameter_overrides: {detector_backend: "$(arg detector)",
+                          detector_input_size: "$(arg detector_input_size)",
                           keypoint_backend: "$(arg keypoints)", reliability: reliable}
     respawn: true
   - name: ikg_node

@@ -33,15 +33,17 @@ to report that sequence. On a real robot (``wait_for_step_done: false``) the bas
 executes the action and the next newer frame is used. perception_node answers a frame
 without valid depth with an empty observation array; a frame it dropped altogether (a fault:
 wrong encoding, missing camera_info, stale pose) is decided on after ``observation_wait_s``
-with no detections and the camera pose from odometry + the extrinsics parameters, so the
-lock-step loop never stalls (the harness decides on such a frame with no detections too). Feedback once per step; cancel gives
-success=false, message "canceled"; the loop stops at "Done" or the step budget (goal.max_steps,
-else parameter ``max_steps``).
+with no detections and the camera pose at its stamp from TF (or odometry + the extrinsics
+parameters, ``pose_source: odom``; :class:`dgn_ros.nodes.pose_source.RobotPoses`), so the
+lock-step loop never stalls (the harness decides on such a frame with no detections too).
+Feedback once per step; cancel gives success=false, message "canceled"; the loop stops at
+"Done" or the step budget (goal.max_steps, else parameter ``max_steps``).
 
 Result: ``success`` = the navigator said Done (the node cannot know the ground truth: the
 evaluation compares the final pose with the target), ``steps``, ``path_length`` = sum of the
-odometry displacements during the goal. /diagnostics: ``decision`` latency (navigator.step
-wall time) and ``frame_to_action`` (observation-array arrival to action published).
+base displacements (each TF or odometry update) during the goal. /diagnostics: ``decision``
+latency (navigator.step wall time) and ``frame_to_action`` (observation-array arrival to
+action published).
 """
 
 from __future__ import annotations
@@ -66,8 +68,8 @@ from dgn_ros.core.navigator import Navigator
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.nodes.diagnostics import NodeDiagnostics
 from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
-from dgn_ros.nodes.ros_conversions import (FrameError, base_to_optical, depth_to_metres,
-                                          intrinsics_matrix,
+from dgn_ros.nodes.pose_source import RobotPoses, pose_parameters
+from dgn_ros.nodes.ros_conversions import (FrameError, depth_to_metres, intrinsics_matrix,
                                           pose_matrix, sensor_qos, stamp_to_ns,
                                           yaw_from_quaternion)
 from dgn_ros.nodes.runner import run_node
@@ -100,12 +102,8 @@ PARAMETERS = [
     ParameterSpec("observation_wait_s", 2.0, "a frame perception skipped (no observation "
                   "array this long after its depth) is decided on with no detections",
                   minimum=0.0, maximum=60.0),
-    ParameterSpec("camera_height_m", 0.9, "camera above base_link (for frames perception "
-                  "skipped)", minimum=0.0, maximum=5.0),
-    ParameterSpec("camera_pitch_deg", 0.0, "camera tilt, > 0 down", minimum=-90.0,
-                  maximum=90.0),
-    ParameterSpec("camera_forward_m", 0.0, "camera ahead of base_link", minimum=-2.0,
-                  maximum=2.0),
+    # the poses of frames perception skipped, and the path length
+    *pose_parameters(max_pose_age_s=0.25),
     ParameterSpec("reliability", "reliable", "QoS reliability of depth/camera_info",
                   choices=("reliable", "best_effort")),
     ParameterSpec("depth_max_m", 20.0, "depth beyond this is invalid", minimum=0.1,
@@ -196,7 +194,6 @@ class DecisionNode(Node):
         from dgn_interfaces.action import NavigateToImage
         from dgn_interfaces.msg import DiscreteAction, InstanceObservationArray
         from dgn_interfaces.srv import DescribeGoalImage, QueryPriors
-        from nav_msgs.msg import Odometry
         from sensor_msgs.msg import CameraInfo, Image
         from std_msgs.msg import UInt64
         from std_srvs.srv import Trigger
@@ -211,13 +208,10 @@ class DecisionNode(Node):
         self._cond = threading.Condition()
         self._arrays: OrderedDict[int, tuple[object, float]] = OrderedDict()
         self._depths: OrderedDict[int, tuple[object, float]] = OrderedDict()
-        self._odom_at: OrderedDict[int, tuple[float, float, float]] = OrderedDict()
-        self.T_base_cam = base_to_optical(p["camera_height_m"], p["camera_pitch_deg"],
-                                          p["camera_forward_m"])
         self._info = None
         self._step_done = -1
-        self._odom_xy: tuple[float, float] | None = None
-        self._odom_path = 0.0
+        self._base_xy: tuple[float, float] | None = None
+        self._base_path = 0.0
         self._sequence = 0
         self._busy = False
         self.navigator: Navigator | None = None
@@ -238,8 +232,8 @@ class DecisionNode(Node):
                                callback_group=cb)
         io.create_subscription(UInt64, "sim/step_done", self.on_step_done, 10,
                                callback_group=cb)
-        io.create_subscription(Odometry, "odom", self.on_odom, sensor_qos(p["reliability"]),
-                               callback_group=cb)
+        self.poses = RobotPoses(io, p, on_error=self.diag.problem, on_update=self.on_pose,
+                                odom_qos=sensor_qos(p["reliability"]))
         self.action_pub = io.create_publisher(
             DiscreteAction, "dgn/action",
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -306,16 +300,16 @@ class DecisionNode(Node):
             self._step_done = max(self._step_done, int(msg.data))
             self._cond.notify_all()
 
-    def on_odom(self, msg) -> None:
-        x, y = msg.pose.pose.position.x, msg.pose.pose.position.y
+    def on_pose(self) -> None:
+        """A TF or odometry update: add the base displacement to the path, wake the loop."""
+        T = self.poses.latest_base_pose()
         with self._cond:
-            if self._odom_xy is not None:
-                self._odom_path += math.hypot(x - self._odom_xy[0], y - self._odom_xy[1])
-            self._odom_xy = (x, y)
-            self._odom_at[stamp_to_ns(msg.header.stamp)] = (
-                float(x), float(y), yaw_from_quaternion(msg.pose.pose.orientation))
-            while len(self._odom_at) > 50:
-                self._odom_at.popitem(last=False)
+            if T is not None:
+                x, y = float(T[0, 3]), float(T[1, 3])
+                if self._base_xy is not None:
+                    self._base_path += math.hypot(x - self._base_xy[0], y - self._base_xy[1])
+                self._base_xy = (x, y)
+            self._cond.notify_all()
 
     # ---- action ---------------------------------------------------------------------------
 
@@ -372,7 +366,7 @@ class DecisionNode(Node):
         self.get_logger().info(f"goal: {nav.goal.category}")
         max_steps = int(goal.max_steps) or p["max_steps"]
         with self._cond:
-            self._odom_path = 0.0
+            self._base_path = 0.0
             # The first frame is the newest one the camera sent (in the simulator the frame
             # published by sim/load_episode; nothing newer comes before the first action).
             # Its observation array may still be on the way; older ones may be stale.
@@ -420,7 +414,7 @@ class DecisionNode(Node):
             message = f"step budget of {max_steps} used up"
         goal_handle.publish_feedback(NavigateToImage.Feedback(step=steps, state="done"))
         with self._cond:
-            path = self._odom_path
+            path = self._base_path
         result.success = said_done and message != "canceled"
         result.steps = steps
         result.path_length = float(path)
@@ -526,31 +520,35 @@ class DecisionNode(Node):
                         return self._convert(msg, None, None, received)
                 # perception skipped a frame (it does for a depth image without valid pixels,
                 # a stale pose...): after observation_wait_s decide on it with no detections,
-                # the camera pose from odometry + extrinsics - the lock-step loop must go on
+                # the camera pose from TF or odometry - the lock-step loop must go on
                 now = time.monotonic()
                 for s in sorted(d for d in self._depths if d > after_ns and d not in self._arrays):
                     depth_msg, received = self._depths[s]
                     if now - received >= self.params["observation_wait_s"] and \
-                            s in self._odom_at and self._info is not None:
-                        self.diag.problem(f"no observation array for the frame at {s} ns "
-                                          f"after {self.params['observation_wait_s']} s: "
-                                          "deciding with no detections")
-                        return self._convert_without_observations(s, depth_msg, received)
+                            self._info is not None:
+                        frame = self._convert_without_observations(s, depth_msg, received)
+                        if frame is not None:
+                            self.diag.problem(f"no observation array for the frame at {s} ns "
+                                              f"after {self.params['observation_wait_s']} s: "
+                                              "deciding with no detections")
+                            return frame
                 if time.monotonic() > deadline:
                     raise GoalAborted(f"no observation array newer than {after_ns} ns within "
                                       f"{self.params['step_timeout_s']} s (is perception_node "
                                       "running?)")
                 self._cond.wait(0.1)
 
-    def _convert_without_observations(self, stamp_ns: int, depth_msg, received) -> FrameInput:
-        x, y, yaw = self._odom_at[stamp_ns]
-        T_map_base = np.eye(4)
-        c, s = math.cos(yaw), math.sin(yaw)
-        T_map_base[:2, :2] = [[c, -s], [s, c]]
-        T_map_base[:2, 3] = [x, y]
+    def _convert_without_observations(self, stamp_ns: int, depth_msg,
+                                      received) -> FrameInput | None:
+        """The frame with no detections, or None while its pose is unknown."""
+        try:
+            T_map_base, T_map_camera = self.poses.poses_at(stamp_ns, depth_msg.header.frame_id)
+        except FrameError:
+            return None
+        yaw = math.atan2(T_map_base[1, 0], T_map_base[0, 0])
         depth, K = self._depth_and_k(depth_msg, self._info)
-        return FrameInput(stamp_ns, [], depth, K, T_map_base @ self.T_base_cam, (x, y, yaw),
-                          received)
+        return FrameInput(stamp_ns, [], depth, K, T_map_camera,
+                          (float(T_map_base[0, 3]), float(T_map_base[1, 3]), yaw), received)
 
     def _depth_and_k(self, depth_msg, info):
         try:

@@ -1,17 +1,19 @@
-"""perception_node: RGB-D camera topics + odometry → ``dgn/observations`` (paper Sec. III-A.1).
+"""perception_node: RGB-D camera topics + TF (or odometry) → ``dgn/observations`` (Sec. III-A.1).
 
 Colour, aligned depth and (ground-truth backend only) ``sim/instance_ids`` are synchronised by
 stamp in small stamp-keyed buffers (``sync_tolerance_s``; 0 = exact). Each matched frame uses
-the latest ``camera_info`` and the odometry pose closest in time to the frame; the camera pose
-is that base pose times the extrinsics parameters (``camera_height_m``, ``camera_pitch_deg``,
-``camera_forward_m``; no TF: tf2 is not on PyPI). It then runs
+the latest ``camera_info`` and the camera and base poses at its stamp
+(:class:`dgn_ros.nodes.pose_source.RobotPoses`: by default the TF lookup ``map_frame →`` the
+image's frame_id, waiting up to ``pose_wait_s`` for TF at or after the stamp; with
+``pose_source: odom`` the odometry times the ``camera_*`` extrinsics). It then runs
 :class:`dgn_ros.perception.pipeline.InstancePerception` and publishes an
-``InstanceObservationArray`` in ``map`` (odom == map in the simulator).
+``InstanceObservationArray`` in ``map_frame``.
 
 Faults never stop the node. A frame with a wrong encoding, colour/depth size mismatch, missing
-or mis-sized camera_info, depth with no valid pixel, no pose yet ("missing pose") or a pose
-further than ``max_pose_age_s`` from the frame ("stale pose") is skipped with one warning,
-reported as WARN on /diagnostics. NaN/inf depth pixels are treated as invalid (like 0): such a
+or mis-sized camera_info, depth with no valid pixel, no transform to its frame ("missing TF";
+"missing pose" with odometry) or only transforms further than ``max_pose_age_s`` from its
+stamp ("stale TF" / "stale pose") is skipped with one warning, reported as WARN on
+/diagnostics. NaN/inf depth pixels are treated as invalid (like 0): such a
 frame is still processed, from its valid pixels only (counted as ``frames_with_invalid_depth``).
 
 Serves ``describe_goal_image``. With the ground_truth backend the goal image is segmented with
@@ -27,7 +29,7 @@ from __future__ import annotations
 import array
 import json
 import time
-from collections import OrderedDict, deque
+from collections import OrderedDict
 
 import numpy as np
 from rclpy.node import Node
@@ -35,9 +37,10 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from dgn_ros.nodes.diagnostics import NodeDiagnostics
 from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
-from dgn_ros.nodes.ros_conversions import (FrameError, base_to_optical, color_to_rgb,
-                                           depth_to_metres, image_to_array, intrinsics_matrix,
-                                           pose_matrix, pose_to_msg, stamp_to_ns)
+from dgn_ros.nodes.pose_source import RobotPoses, pose_parameters
+from dgn_ros.nodes.ros_conversions import (FrameError, color_to_rgb, depth_to_metres,
+                                           image_to_array, intrinsics_matrix, pose_to_msg,
+                                           stamp_to_ns)
 from dgn_ros.nodes.runner import run_node
 from dgn_ros.nodes.sim_node import COLOR_TOPIC, DEPTH_TOPIC, INFO_TOPIC
 
@@ -48,6 +51,9 @@ PARAMETERS = [
     ParameterSpec("detector_backend", "", "overrides detector.backend of the config; empty: "
                   "the config's", choices=("", "nanodet", "yolov5", "yolov8", "ground_truth")),
     ParameterSpec("detector_model", "", "overrides detector.model (ONNX path); empty: config's"),
+    ParameterSpec("detector_input_size", 0, "overrides detector.input_size (network input "
+                  "side; the fetched NanoDet-m has 416 and 320); 0: the config's", minimum=0,
+                  maximum=4096),
     ParameterSpec("keypoint_backend", "", "overrides keypoints.backend; empty: the config's",
                   choices=("", "xfeat", "orb", "akaze", "superpoint", "none")),
     ParameterSpec("reliability", "reliable", "QoS reliability of the camera subscriptions "
@@ -57,18 +63,11 @@ PARAMETERS = [
                   "pairs them; 0: exact stamps", minimum=0.0, maximum=1.0),
     ParameterSpec("sync_buffer_size", 10, "frames kept per stream while waiting for a partner",
                   minimum=1, maximum=1000),
-    ParameterSpec("max_pose_age_s", 0.25, "largest |odom stamp - frame stamp| accepted",
-                  minimum=0.0, maximum=60.0),
-    ParameterSpec("pose_wait_s", 0.1, "wall seconds a synchronised frame waits for an odometry "
-                  "message at or after its stamp before the nearest older one is used",
+    ParameterSpec("pose_wait_s", 0.1, "wall seconds a synchronised frame waits for a pose "
+                  "(TF or odometry) at or after its stamp, and for the first camera_info, "
+                  "before the nearest older pose is used (or the frame skipped)",
                   minimum=0.0, maximum=5.0),
-    ParameterSpec("camera_height_m", 0.9, "optical centre above base_link (sim: 0.9)",
-                  minimum=0.0, maximum=5.0),
-    ParameterSpec("camera_pitch_deg", 0.0, "camera tilt, positive looks down", minimum=-90.0,
-                  maximum=90.0),
-    ParameterSpec("camera_forward_m", 0.0, "optical centre ahead of base_link", minimum=-5.0,
-                  maximum=5.0),
-    ParameterSpec("map_frame", "map", "frame_id of the published observations"),
+    *pose_parameters(max_pose_age_s=0.25),
 ]
 
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -121,7 +120,6 @@ class PerceptionNode(Node):
         super().__init__("perception_node")
         from dgn_interfaces.msg import InstanceObservationArray
         from dgn_interfaces.srv import DescribeGoalImage
-        from nav_msgs.msg import Odometry
         from sensor_msgs.msg import CameraInfo, Image
         from std_msgs.msg import String
 
@@ -136,6 +134,8 @@ class PerceptionNode(Node):
             overrides["detector.backend"] = p["detector_backend"]
         if p["detector_model"]:
             overrides["detector.model"] = p["detector_model"]
+        if p["detector_input_size"]:
+            overrides["detector.input_size"] = p["detector_input_size"]
         if p["keypoint_backend"]:
             overrides["keypoints.backend"] = p["keypoint_backend"]
         self.config = load_perception_config(p["config_file"] or None, overrides)
@@ -146,18 +146,18 @@ class PerceptionNode(Node):
         self.perception = InstancePerception.from_config(
             self.config, CameraIntrinsics.from_fov(640, 480, 90.0), vocabulary,
             id_to_category={})
-        self.T_base_camera = base_to_optical(p["camera_height_m"], p["camera_pitch_deg"],
-                                             p["camera_forward_m"])
         size = p["sync_buffer_size"]
         self.color = StampBuffer(size)
         self.depth = StampBuffer(size)
         self.ids = StampBuffer(size)
-        self.odom: deque = deque(maxlen=200)  # (stamp_ns, msg)
         self.camera_info = None
         self.labels: dict[int, str] | None = None
         self.goal_ids: dict[int, np.ndarray] = {}  # goal image stamp -> instance ids
         self.tolerance_ns = int(p["sync_tolerance_s"] * 1e9)
         self.diag = NodeDiagnostics(self)
+        self.poses = RobotPoses(self, p, on_error=self.diag.problem,
+                                on_update=self._on_pose, odom_qos=RELIABLE)
+        self.diag.set("pose_source", p["pose_source"])
         self.diag.set("detector", self.config.detector.backend)
         self.diag.set("keypoints", self.config.keypoints.backend)
 
@@ -166,7 +166,6 @@ class PerceptionNode(Node):
         self.create_subscription(Image, COLOR_TOPIC, self.on_color, qos)
         self.create_subscription(Image, DEPTH_TOPIC, self.on_depth, qos)
         self.create_subscription(CameraInfo, INFO_TOPIC, self.on_info, qos)
-        self.create_subscription(Odometry, "odom", self.on_odom, RELIABLE)
         if self.ground_truth:
             self.create_subscription(Image, "sim/instance_ids", self.on_ids, qos)
             self.create_subscription(String, "sim/instance_labels", self.on_labels, LATCHED)
@@ -205,10 +204,12 @@ class PerceptionNode(Node):
         self.try_frames()
 
     def on_info(self, msg) -> None:
+        first = self.camera_info is None
         self.camera_info = msg
+        if first and self.color.items:
+            self.try_frames()
 
-    def on_odom(self, msg) -> None:
-        self.odom.append((stamp_to_ns(msg.header.stamp), msg))
+    def _on_pose(self) -> None:
         if self.color.items:
             self.try_frames()
 
@@ -246,7 +247,7 @@ class PerceptionNode(Node):
                 ids = self.ids.nearest(stamp, self.tolerance_ns)
                 if ids is None:
                     continue
-            if self._pose_may_come(stamp):
+            if self._inputs_may_come(stamp):
                 break  # keep frame order: later frames wait behind this one
             color = self.color.items[stamp]
             self.color.drop_through(stamp)
@@ -255,24 +256,15 @@ class PerceptionNode(Node):
                 self.ids.drop_through(ids[0])
             self.process(stamp, color, depth[1], ids[1] if ids is not None else None)
 
-    def _pose_may_come(self, stamp: int) -> bool:
-        """True while a pose at or after the frame has not arrived yet but may (odometry on
-        another topic can be delivered after the images): wait up to ``pose_wait_s``."""
-        if self.odom and self.odom[-1][0] >= stamp:
+    def _inputs_may_come(self, stamp: int) -> bool:
+        """True while a pose at or after the frame, or the first camera_info, has not arrived
+        yet but may (TF, odometry and camera_info travel on other topics and can be delivered
+        after the images): wait up to ``pose_wait_s``."""
+        frame = self.color.items[stamp].header.frame_id
+        if self.camera_info is not None and self.poses.has_pose_after(stamp, frame):
             return False
         arrived = self.color.arrival.get(stamp, 0.0)
         return time.monotonic() - arrived < self.params["pose_wait_s"]
-
-    def pose_at(self, stamp: int) -> np.ndarray:
-        if not self.odom:
-            raise FrameError("missing pose: no odometry received yet on "
-                             f"{self.resolve_topic_name('odom')}")
-        s, msg = min(self.odom, key=lambda item: abs(item[0] - stamp))
-        age = abs(s - stamp) / 1e9
-        if age > self.params["max_pose_age_s"]:
-            raise FrameError(f"stale pose: nearest odometry is {age:.3f} s from the frame "
-                             f"(max_pose_age_s {self.params['max_pose_age_s']:g})")
-        return pose_matrix(msg.pose.pose.position, msg.pose.pose.orientation)
 
     # -- one frame ------------------------------------------------------------------------
     def process(self, stamp: int, color_msg, depth_msg, ids_msg) -> None:
@@ -284,7 +276,7 @@ class PerceptionNode(Node):
                 raise FrameError(f"depth image is {depth.shape[1]}x{depth.shape[0]} but the "
                                  f"colour image is {rgb.shape[1]}x{rgb.shape[0]}: depth must "
                                  "be aligned to colour")
-            T_map_base = self.pose_at(stamp)
+            T_map_base, T_map_camera = self.poses.poses_at(stamp, color_msg.header.frame_id)
             if self.camera_info is None:
                 raise FrameError("missing camera_info: none received yet on "
                                  f"{self.resolve_topic_name(INFO_TOPIC)}")
@@ -309,7 +301,6 @@ class PerceptionNode(Node):
         from dgn_ros.perception.backprojection import CameraIntrinsics
 
         self.perception.intrinsics = CameraIntrinsics.from_k(k.reshape(-1), w, h)
-        T_map_camera = T_map_base @ self.T_base_camera
         if no_depth:
             # Nothing can be placed in 3-D. The frame is skipped for perception (warning +
             # /diagnostics) but an empty observation array still goes out with the poses, so

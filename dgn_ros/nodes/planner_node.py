@@ -1,14 +1,16 @@
 """planner_node: occupancy grid, A* service and path execution (paper Sec. III-C).
 
-- Mapping: aligned depth + camera_info + ``odom`` -> :class:`dgn_ros.core.occupancy.OccupancyGrid`
-  (the camera pose is the odometry pose times the extrinsics parameters ``camera_height_m``,
-  ``camera_pitch_deg``, ``camera_forward_m``; tf2 is not available here). The grid is published
-  as nav_msgs/OccupancyGrid on ``dgn/map`` at most every ``map_period_s``.
+- Mapping: aligned depth + camera_info + the camera pose at the depth stamp ->
+  :class:`dgn_ros.core.occupancy.OccupancyGrid`. The pose comes from TF (``map_frame →`` the
+  depth image's frame_id) or, with ``pose_source: odom``, from odometry times the extrinsics
+  parameters (:class:`dgn_ros.nodes.pose_source.RobotPoses`). The grid is published as
+  nav_msgs/OccupancyGrid on ``dgn/map`` at most every ``map_period_s``.
 - ``plan_path`` (dgn_interfaces/PlanPath): A* (:func:`dgn_ros.core.astar.astar`) on the grid
   inflated by the robot radius, the path as nav_msgs/Path, its length and the discrete actions
   (:func:`dgn_ros.core.actions.compile_actions`).
 - Execution on a velocity base: a nav_msgs/Path on ``dgn/path`` is followed by a pure-pursuit
-  controller (:class:`PurePursuit`) publishing geometry_msgs/Twist on ``cmd_vel`` from odometry,
+  controller (:class:`PurePursuit`) publishing geometry_msgs/Twist on ``cmd_vel`` from the
+  newest base pose (TF ``map_frame → base_frame``, or odometry),
   stopping (zero twist) at the end. With ``execute_actions`` the decision node's discrete
   actions (``dgn/action``) are executed the same way (:class:`PoseGoal`: drive to the action's
   end pose, turn to its heading) and each is reported on ``dgn/step_done`` (the robot graph
@@ -33,24 +35,23 @@ from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.occupancy import OccupancyGrid
 from dgn_ros.nodes.diagnostics import NodeDiagnostics
 from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
-from dgn_ros.nodes.ros_conversions import (FrameError, base_to_optical, depth_to_metres,
-                                          intrinsics_matrix, quaternion_from_yaw, sensor_qos,
-                                          stamp_to_ns, yaw_from_quaternion)
+from dgn_ros.nodes.pose_source import RobotPoses, pose_parameters
+from dgn_ros.nodes.ros_conversions import (FrameError, depth_to_metres, intrinsics_matrix,
+                                          quaternion_from_yaw, sensor_qos, stamp_to_ns,
+                                          yaw_from_quaternion)
 from dgn_ros.nodes.runner import run_node
 
 PARAMETERS = [
     ParameterSpec("dgn_config", "",
                   "DGN core config YAML (grid, planning); empty: config/dgn.yaml"),
-    ParameterSpec("camera_height_m", 0.9, "camera above base_link", minimum=0.0, maximum=5.0),
-    ParameterSpec("camera_pitch_deg", 0.0, "camera tilt, > 0 down", minimum=-90.0, maximum=90.0),
-    ParameterSpec("camera_forward_m", 0.0, "camera ahead of base_link", minimum=-2.0,
-                  maximum=2.0),
     ParameterSpec("reliability", "reliable", "QoS reliability of the sensor topics",
                   choices=("reliable", "best_effort")),
     ParameterSpec("depth_max_m", 20.0, "depth beyond this is invalid", minimum=0.1,
                   maximum=100.0),
-    ParameterSpec("max_pose_age_s", 0.5, "odometry older than this (vs. the depth stamp) "
-                  "skips the frame", minimum=0.0, maximum=60.0),
+    ParameterSpec("pose_wait_s", 0.2, "wall seconds a depth frame waits for a pose (TF or "
+                  "odometry) at or after its stamp before the nearest older one is used",
+                  minimum=0.0, maximum=5.0),
+    *pose_parameters(max_pose_age_s=0.5),
     ParameterSpec("map_period_s", 1.0, "minimum time between dgn/map messages", minimum=0.0,
                   maximum=60.0),
     ParameterSpec("max_linear_speed", 0.3, "m/s", minimum=0.0, maximum=5.0),
@@ -251,18 +252,19 @@ class PlannerNode(Node):
         from dgn_interfaces.srv import PlanPath
         from geometry_msgs.msg import Twist
         from nav_msgs.msg import OccupancyGrid as GridMsg
-        from nav_msgs.msg import Odometry, Path
+        from nav_msgs.msg import Path
         from sensor_msgs.msg import CameraInfo, Image
 
         self.params = p = declare_parameters(self, PARAMETERS)
         self.cfg = load_dgn_config(p["dgn_config"] or None)
-        self.T_base_cam = base_to_optical(p["camera_height_m"], p["camera_pitch_deg"],
-                                          p["camera_forward_m"])
         self.diag = NodeDiagnostics(self)
+        self.poses = RobotPoses(self, p, on_error=self.diag.problem,
+                                on_update=self._try_depth,
+                                odom_qos=sensor_qos(p["reliability"], 20))
+        self._waiting_depth: list[tuple[float, object]] = []  # (arrival, msg), oldest first
         self.grid: OccupancyGrid | None = None
         self._lock = threading.Lock()
         self._info = None
-        self._odom: list[tuple[int, float, float, float]] = []  # (stamp ns, x, y, yaw)
         self._last_map = -1e9
         self._Twist = Twist
         self.controller = PurePursuit(p["max_linear_speed"], p["max_angular_speed"],
@@ -271,7 +273,6 @@ class PlannerNode(Node):
         self.create_subscription(Image, "camera/camera/aligned_depth_to_color/image_raw",
                                  self.on_depth, sq)
         self.create_subscription(CameraInfo, "camera/camera/color/camera_info", self.on_info, sq)
-        self.create_subscription(Odometry, "odom", self.on_odom, sensor_qos(p["reliability"], 20))
         self.create_subscription(Path, "dgn/path", self.on_path, 10)
         self.map_pub = self.create_publisher(
             GridMsg, "dgn/map", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -298,28 +299,30 @@ class PlannerNode(Node):
     def on_info(self, msg) -> None:
         self._info = msg
 
-    def on_odom(self, msg) -> None:
-        q = msg.pose.pose.orientation
-        entry = (stamp_to_ns(msg.header.stamp), msg.pose.pose.position.x,
-                 msg.pose.pose.position.y, yaw_from_quaternion(q))
-        with self._lock:
-            self._odom.append(entry)
-            del self._odom[:-50]
-
-    def pose_at(self, stamp_ns: int) -> tuple[float, float, float] | None:
-        with self._lock:
-            if not self._odom:
-                return None
-            best = min(self._odom, key=lambda e: abs(e[0] - stamp_ns))
-        if abs(best[0] - stamp_ns) * 1e-9 > self.params["max_pose_age_s"]:
-            return None
-        return best[1], best[2], best[3]
-
     def latest_pose(self) -> tuple[float, float, float] | None:
-        with self._lock:
-            return None if not self._odom else self._odom[-1][1:]
+        """(x, y, yaw) of the base in map_frame at the newest time known, or None."""
+        T = self.poses.latest_base_pose()
+        if T is None:
+            return None
+        return float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0])
 
     def on_depth(self, msg) -> None:
+        """Queue the frame until its pose has arrived (or ``pose_wait_s`` has passed)."""
+        self._waiting_depth.append((time.monotonic(), msg))
+        del self._waiting_depth[:-5]
+        self._try_depth()
+
+    def _try_depth(self) -> None:
+        while self._waiting_depth:
+            arrival, msg = self._waiting_depth[0]
+            if (not self.poses.has_pose_after(stamp_to_ns(msg.header.stamp),
+                                              msg.header.frame_id)
+                    and time.monotonic() - arrival < self.params["pose_wait_s"]):
+                return  # keep frame order: later frames wait behind this one
+            self._waiting_depth.pop(0)
+            self.integrate(msg)
+
+    def integrate(self, msg) -> None:
         t0 = time.perf_counter()
         try:
             if self._info is None:
@@ -330,20 +333,16 @@ class PlannerNode(Node):
             self.diag.problem(f"depth frame skipped: {exc}")
             return
         stamp = stamp_to_ns(msg.header.stamp)
-        pose = self.pose_at(stamp)
-        if pose is None:
-            self.diag.problem(f"depth frame skipped: no odometry within "
-                              f"{self.params['max_pose_age_s']} s of its stamp")
+        try:
+            T_map_base, T_map_camera = self.poses.poses_at(stamp, msg.header.frame_id)
+        except FrameError as exc:
+            self.diag.problem(f"depth frame skipped: {exc}")
             return
-        x, y, yaw = pose
-        T_map_base = np.eye(4)
-        c, s = math.cos(yaw), math.sin(yaw)
-        T_map_base[:2, :2] = [[c, -s], [s, c]]
-        T_map_base[:2, 3] = [x, y]
         with self._lock:
             if self.grid is None:
-                self.grid = OccupancyGrid.around(x, y, self.cfg.grid)
-            self.grid.integrate_depth(depth, K, T_map_base @ self.T_base_cam)
+                self.grid = OccupancyGrid.around(T_map_base[0, 3], T_map_base[1, 3],
+                                                 self.cfg.grid)
+            self.grid.integrate_depth(depth, K, T_map_camera)
         self.diag.count("depth_frames")
         self.diag.latency("integrate", time.perf_counter() - t0)
         now = time.monotonic()
@@ -382,7 +381,7 @@ class PlannerNode(Node):
                 response.success = False
                 response.message = str(exc)
                 return response
-        response.path.header.frame_id = "map"
+        response.path.header.frame_id = self.params["map_frame"]
         response.path.header.stamp = self.get_clock().now().to_msg()
         for i, (px, py) in enumerate(xy):
             ps = PoseStamped()
@@ -415,7 +414,7 @@ class PlannerNode(Node):
         if msg.action == "Done" or pose is None:
             if pose is None and msg.action != "Done":
                 self.diag.problem(f"action {msg.action} (sequence {msg.sequence}) not "
-                                  "executed: no odometry")
+                                  "executed: no base pose (TF or odometry)")
             self.done_pub.publish(self._UInt64(data=int(msg.sequence)))
             return
         try:
@@ -429,6 +428,8 @@ class PlannerNode(Node):
         self._action_seq = int(msg.sequence)
 
     def on_control(self) -> None:
+        if self._waiting_depth:
+            self._try_depth()
         if self.pose_goal.active:
             pose = self.latest_pose()
             if pose is None:
@@ -446,7 +447,7 @@ class PlannerNode(Node):
             return
         pose = self.latest_pose()
         if pose is None:
-            self.diag.problem("path following paused: no odometry")
+            self.diag.problem("path following paused: no base pose (TF or odometry)")
             return
         v, w, done = self.controller.command(*pose)
         cmd = self._Twist()

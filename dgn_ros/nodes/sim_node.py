@@ -6,8 +6,14 @@ and publishes, all with one stamp (the simulated clock):
 - ``camera/camera/color/image_raw`` (rgb8), ``camera/camera/aligned_depth_to_color/image_raw``
   (16UC1 millimetres, 0 = no return), ``camera/camera/color/camera_info``
 - ``sim/instance_ids`` (32SC1, -1 = structure) when ``publish_segmentation``
-- ``odom`` (odom == map: the simulator's pose is ground truth) and ``/clock``
+- ``odom`` (odom == map: the simulator's pose is ground truth), ``/tf`` ``odom → base_link``
+  (when ``publish_tf``) and ``/clock``
 - then ``sim/step_done`` (UInt64 = the DiscreteAction.sequence just executed).
+
+Latched at start-up on ``/tf_static`` (when ``publish_tf``), as a RealSense on a robot with a
+localisation would have them: ``map → odom`` (identity), ``base_link → camera_link`` (the
+simulator's camera height and pitch) and ``camera_link → camera_color_optical_frame`` (REP 103
+optical axes).
 
 Latched (reliable, transient_local) on every episode load: ``sim/instance_labels`` (JSON
 {"<id>": "<objectType>"}), ``sim/episode`` (JSON ground truth, so a recorded bag carries it:
@@ -36,9 +42,10 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from dgn_ros.nodes.diagnostics import NodeDiagnostics
 from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
-from dgn_ros.nodes.ros_conversions import (array_to_image, camera_info_from_k, ns_to_stamp,
-                                           quaternion_from_yaw, sensor_qos)
+from dgn_ros.nodes.ros_conversions import (array_to_image, base_to_optical, camera_info_from_k,
+                                           ns_to_stamp, quaternion_from_yaw, sensor_qos)
 from dgn_ros.nodes.runner import run_node
+from dgn_ros.nodes.tf_io import StaticTransformPublisher, TransformPublisher, transform_stamped
 
 COLOR_TOPIC = "camera/camera/color/image_raw"
 DEPTH_TOPIC = "camera/camera/aligned_depth_to_color/image_raw"
@@ -71,6 +78,11 @@ PARAMETERS = [
     ParameterSpec("camera_frame", "camera_color_optical_frame", "frame_id of the images"),
     ParameterSpec("odom_frame", "odom", "frame_id of the odometry"),
     ParameterSpec("base_frame", "base_link", "child_frame_id of the odometry"),
+    ParameterSpec("map_frame", "map", "parent of the static identity map -> odom transform"),
+    ParameterSpec("camera_link_frame", "camera_link", "camera body frame between base_frame "
+                  "and camera_frame in the published TF tree"),
+    ParameterSpec("publish_tf", True, "publish /tf (odom -> base) and /tf_static (map -> "
+                  "odom, base -> camera)"),
 ]
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -134,6 +146,11 @@ class SimNode(Node):
         self.create_subscription(Twist, "cmd_vel", self.on_twist, 10)
         self.create_service(LoadEpisode, "sim/load_episode", self.on_load_episode)
         self.create_timer(1.0 / p["cmd_vel_rate_hz"], self.on_velocity_tick)
+        self.tf_pub = None
+        if p["publish_tf"]:
+            self.tf_pub = TransformPublisher(self)
+            self.tf_static = StaticTransformPublisher(self)
+            self.tf_static.send(self.static_transforms())
 
         if p["episodes_file"]:
             self.load_episode(p["episodes_file"], p["episode_index"])
@@ -308,6 +325,20 @@ class SimNode(Node):
         self.publish_frame(velocity=(v, w))
 
     # -- output -------------------------------------------------------------------------
+    def static_transforms(self) -> list:
+        """map → odom (identity), base → camera_link (height, pitch), camera_link → optical."""
+        p = self.params
+        stamp = ns_to_stamp(self.clock_ns)
+        pitch = math.radians(self.sim_config.camera_pitch_deg)
+        T_base_link = np.eye(4)
+        T_base_link[:3, :3] = [[math.cos(pitch), 0.0, math.sin(pitch)], [0.0, 1.0, 0.0],
+                               [-math.sin(pitch), 0.0, math.cos(pitch)]]
+        T_base_link[2, 3] = self.sim_config.camera_height_m
+        return [transform_stamped(p["map_frame"], p["odom_frame"], stamp, np.eye(4)),
+                transform_stamped(p["base_frame"], p["camera_link_frame"], stamp, T_base_link),
+                transform_stamped(p["camera_link_frame"], p["camera_frame"], stamp,
+                                  base_to_optical(0.0))]
+
     def publish_frame(self, velocity: tuple[float, float] = (0.0, 0.0)) -> None:
         """Render at the current pose and publish clock, odometry, camera topics."""
         from nav_msgs.msg import Odometry
@@ -328,6 +359,13 @@ class SimNode(Node):
         odom.pose.pose.orientation = quaternion_from_yaw(float(yaw))
         odom.twist.twist.linear.x, odom.twist.twist.angular.z = velocity
         self.pub_odom.publish(odom)
+        if self.tf_pub is not None:
+            T = np.eye(4)
+            c, s = math.cos(yaw), math.sin(yaw)
+            T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+            T[:2, 3] = x, y
+            self.tf_pub.send([transform_stamped(self.params["odom_frame"],
+                                                self.params["base_frame"], stamp, T)])
         h, w = frame.rgb.shape[:2]
         self.pub_info.publish(camera_info_from_k(frame.K, w, h, stamp, cam))
         if self.params["publish_segmentation"]:

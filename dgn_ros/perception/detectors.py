@@ -384,6 +384,9 @@ class GroundTruthSegmentationDetector:
 
 #: detector backend → default fetched model (``make models``)
 DEFAULT_MODELS = {"yolov5": "yolov3-tiny", "nanodet": "nanodet-m"}
+#: fetched NanoDet-m builds by input side (``input_size``): 416 as published, 320 (the side
+#: NanoDet-m was trained at; 0.59 of the arithmetic, for 320x240 frames)
+NANODET_BY_INPUT = {416: "nanodet-m", 320: "nanodet-m-320"}
 #: the default backend: NanoDet-m finds chairs, beds and tables in the AI2-THOR renders where
 #: yolov3-tiny finds almost nothing (benchmarks/bench_perception.py, test_nanodet_*)
 DEFAULT_BACKEND = "nanodet"
@@ -408,7 +411,15 @@ def make_detector(backend: str, model: str | os.PathLike | None = None,
                              "the path of your ONNX file (e.g. yolov8n.onnx)")
         from dgn_ros.perception.models.fetch import ensure_model
 
-        files = ensure_model(DEFAULT_MODELS[backend])
+        name = DEFAULT_MODELS[backend]
+        if backend == "nanodet":
+            if input_size not in NANODET_BY_INPUT:
+                raise ValueError(
+                    f"detector.input_size: the fetched NanoDet-m exists for input sizes "
+                    f"{', '.join(map(str, sorted(NANODET_BY_INPUT)))}, not {input_size}; give "
+                    "detector.model for another size")
+            name = NANODET_BY_INPUT[input_size]
+        files = ensure_model(name)
         model = files["onnx"]
         class_names_file = class_names_file or files.get("names")
     kw = dict(class_names_file=class_names_file, input_size=input_size,

@@ -10,7 +10,9 @@ from ros_procs import record_action_feedback, tool
 
 
 def start_decision(procs, ros_env, *params):
+    # the fake world publishes odometry, no TF: the odom pose source
     args = [tool("decision_node"), "--ros-args", "-p", "log_priors:=false",
+            "-p", "pose_source:=odom",
             "-p", "describe_timeout_s:=0.5", "-p", "step_timeout_s:=20.0"]
     for p in params:
         args += ["-p", p]

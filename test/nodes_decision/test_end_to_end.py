@@ -91,7 +91,8 @@ def test_graph_success_rate_matches_in_process(in_process, procs, ros_env, clien
                node.count_subscribers("camera/camera/aligned_depth_to_color/image_raw") >= 2
                and node.count_subscribers("dgn/observations") >= 2 and
                node.count_subscribers("dgn/action") >= 1 and
-               node.count_subscribers("odom") >= 3, 60, "graph connected")
+               node.count_subscribers("/tf") >= 3 and
+               node.count_subscribers("/tf_static") >= 3, 60, "graph connected")
 
     rows = []
     for i, ep in enumerate(out.episodes):

@@ -40,7 +40,8 @@ def test_no_server_is_a_failure(ros_env, tmp_path):
 
 def test_navigate_prints_feedback_and_result(procs, ros_env, client_node, tmp_path):
     dec = procs([tool("decision_node"), "--ros-args", "-p", "goal_category:=Television",
-                 "-p", "log_priors:=false", "-p", "describe_timeout_s:=0.5"], ros_env)
+                 "-p", "log_priors:=false", "-p", "describe_timeout_s:=0.5",
+                 "-p", "pose_source:=odom"], ros_env)
     dec.wait_for(r"decision node ready", timeout=40)
     sim = FakeSim(client_node, objects=[("Television", 1.5, 0.0)])
     wait_until(sim.connected, 20, "decision node subscribed")

@@ -1,5 +1,6 @@
 """planner_node as a separate process: a synthetic depth stream (a wall 2 m ahead) builds the
-grid published on dgn/map; plan_path goes around the wall; a dgn/path is followed on cmd_vel."""
+grid published on dgn/map; plan_path goes around the wall; a dgn/path is followed on cmd_vel.
+Poses travel on /tf and /tf_static as on a robot (the default pose_source)."""
 
 import math
 
@@ -11,13 +12,15 @@ from ros_procs import tool
 
 def test_map_plan_path_and_path_following(procs, ros_env, client_node):
     from geometry_msgs.msg import PoseStamped, Twist
-    from nav_msgs.msg import OccupancyGrid, Odometry, Path
+    from nav_msgs.msg import OccupancyGrid, Path
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import CameraInfo, Image
 
     from dgn_interfaces.srv import PlanPath
-    from dgn_ros.nodes.ros_conversions import (array_to_image, camera_info_from_k, ns_to_stamp,
+    from dgn_ros.nodes.ros_conversions import (array_to_image, base_to_optical,
+                                              camera_info_from_k, ns_to_stamp,
                                               quaternion_from_yaw)
+    from dgn_ros.nodes.tf_io import StaticTransformPublisher, TransformPublisher, transform_stamped
 
     planner = procs([tool("planner_node"), "--ros-args", "-p", "map_period_s:=0.0",
                      "-p", "execute_actions:=true",
@@ -28,14 +31,23 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
     pub_depth = node.create_publisher(Image, "camera/camera/aligned_depth_to_color/image_raw",
                                       rel)
     pub_info = node.create_publisher(CameraInfo, "camera/camera/color/camera_info", rel)
-    pub_odom = node.create_publisher(Odometry, "odom", rel)
+    tf, tf_static = TransformPublisher(node), StaticTransformPublisher(node)
+    tf_static.send([transform_stamped("map", "odom", ns_to_stamp(0), np.eye(4)),
+                    transform_stamped("base_link", "cam", ns_to_stamp(0), base_to_optical(0.9))])
+
+    def send_pose(stamp, x, yaw):
+        T = np.eye(4)
+        T[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
+        T[0, 3] = x
+        tf.send([transform_stamped("odom", "base_link", stamp, T)])
+
     pub_path = node.create_publisher(Path, "dgn/path", 10)
     maps, cmds = [], []
     node.create_subscription(OccupancyGrid, "dgn/map", maps.append, QoSProfile(
         depth=1, reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL))
     node.create_subscription(Twist, "cmd_vel", cmds.append, 10)
-    wait_until(lambda: pub_depth.get_subscription_count() and pub_odom.get_subscription_count()
+    wait_until(lambda: pub_depth.get_subscription_count() and tf._pub.get_subscription_count()
                and pub_info.get_subscription_count(), 20, "planner subscribed")
 
     # a wall 2 m ahead, 1.4 m wide (x right in the optical frame: columns), floor to 1.2 m
@@ -49,10 +61,7 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
         nonlocal stamp_ns
         stamp_ns += 100_000_000
         stamp = ns_to_stamp(stamp_ns)
-        odom = Odometry()
-        odom.header.stamp = stamp
-        odom.pose.pose.orientation = quaternion_from_yaw(yaw)
-        pub_odom.publish(odom)
+        send_pose(stamp, 0.0, yaw)
         pub_info.publish(camera_info_from_k(K, W, H, stamp, "cam"))
         pub_depth.publish(array_to_image(depth, "32FC1", stamp, "cam"))
 
@@ -86,7 +95,7 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
     bad = wait_future(client.call_async(far), 20)
     assert not bad.success and "no collision-free path" in bad.message
 
-    # execution: follow a straight path from the current odometry pose (0, 0, 0)
+    # execution: follow a straight path from the current pose (0, 0, 0)
     path = Path()
     path.header.frame_id = "map"
     for x in (0.0, 0.5, 1.0):
@@ -98,17 +107,13 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
     wait_until(lambda: len(cmds) >= 3, 20, "cmd_vel")
     assert all(0.0 < c.linear.x <= 0.3 + 1e-9 for c in cmds[:3])
     assert all(abs(c.angular.z) < 1e-6 for c in cmds[:3])   # straight ahead
-    # odometry at the end: a zero twist, then nothing more
-    odom = Odometry()
-    odom.header.stamp = ns_to_stamp(stamp_ns + 1)
-    odom.pose.pose.position.x = 0.98
-    odom.pose.pose.orientation.w = 1.0
-    pub_odom.publish(odom)
+    # the base at the end: a zero twist, then nothing more
+    send_pose(ns_to_stamp(stamp_ns + 1), 0.98, 0.0)
     planner.wait_for(r"path end reached", timeout=20)
     wait_until(lambda: any(c.linear.x == 0.0 and c.angular.z == 0.0 for c in cmds), 10,
                "a zero twist at the path's end")
 
-    # a discrete action on a real base: RotateLeft turns left in place until odometry shows
+    # a discrete action on a real base: RotateLeft turns left in place until the pose shows
     # the new heading, then dgn/step_done reports its sequence
     from dgn_interfaces.msg import DiscreteAction
     from std_msgs.msg import UInt64
@@ -122,7 +127,5 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
     wait_until(lambda: len(cmds) >= n + 3, 20, "cmd_vel for the action")
     assert all(c.linear.x == 0.0 and c.angular.z > 0 for c in cmds[n:n + 3])
     assert not done
-    odom.header.stamp = ns_to_stamp(stamp_ns + 2)
-    odom.pose.pose.orientation = quaternion_from_yaw(math.pi / 2)
-    pub_odom.publish(odom)
+    send_pose(ns_to_stamp(stamp_ns + 2), 0.98, math.pi / 2)
     wait_until(lambda: done == [7], 20, "dgn/step_done 7")

@@ -134,29 +134,53 @@ def test_onnx_detector_on_sim_frames(ros_env, procs, probe, episodes_file):
 
 
 class FrameFeeder:
-    """Synthetic RGB-D frames of one 'Chair' (instance 5) filling the image centre at 2 m."""
+    """Synthetic RGB-D frames of one 'Chair' (instance 5) filling the image centre at 2 m.
 
-    def __init__(self, probe):
+    The pose goes out as the node's ``pose_source`` wants it: ``tf`` (a robot's tree: static
+    map → odom and base_link → camera optical frame, base_link 0.9 m under the camera, and
+    odom → base_link at each frame's stamp on /tf) or ``odom`` (nav_msgs/Odometry).
+    """
+
+    def __init__(self, probe, pose_source="tf"):
         from nav_msgs.msg import Odometry
         from sensor_msgs.msg import CameraInfo, Image
         from std_msgs.msg import String
 
         from dgn_ros.nodes.ros_conversions import sensor_qos
+        from dgn_ros.nodes.tf_io import StaticTransformPublisher, TransformPublisher
 
         node = probe.node
         qos = sensor_qos("reliable")
-        self.probe = probe
+        self.probe, self.pose_source = probe, pose_source
         self.color = node.create_publisher(Image, "camera/camera/color/image_raw", qos)
         self.depth = node.create_publisher(
             Image, "camera/camera/aligned_depth_to_color/image_raw", qos)
         self.info = node.create_publisher(CameraInfo, "camera/camera/color/camera_info", qos)
         self.ids = node.create_publisher(Image, "sim/instance_ids", qos)
-        self.odom = node.create_publisher(Odometry, "odom", reliable())
         self.labels = node.create_publisher(String, "sim/instance_labels", latched())
-        for pub in (self.color, self.depth, self.info, self.ids, self.odom, self.labels):
+        pubs = [self.color, self.depth, self.info, self.ids, self.labels]
+        if pose_source == "odom":
+            self.odom = node.create_publisher(Odometry, "odom", reliable())
+            pubs.append(self.odom)
+        else:
+            self.tf = TransformPublisher(node)
+            self.tf_static = StaticTransformPublisher(node)
+            pubs += [self.tf._pub, self.tf_static._pub]
+        for pub in pubs:
             probe.wait_subscribed(pub)
         self.labels.publish(String(data=json.dumps({"5": "Chair"})))
         self.stamp_s = 0
+
+    def send_static_tf(self, camera=True):
+        from dgn_ros.nodes.ros_conversions import base_to_optical, ns_to_stamp
+        from dgn_ros.nodes.tf_io import transform_stamped
+
+        zero = ns_to_stamp(0)
+        tfs = [transform_stamped("map", "odom", zero, np.eye(4))]
+        if camera:
+            tfs.append(transform_stamped("base_link", "camera_color_optical_frame", zero,
+                                         base_to_optical(0.9)))
+        self.tf_static.send(tfs)
 
     def next_stamp(self):
         from dgn_ros.nodes.ros_conversions import ns_to_stamp
@@ -170,23 +194,30 @@ class FrameFeeder:
 
         self.info.publish(camera_info_from_k(intrinsics(width, height, 90.0), width, height))
 
-    def send_odom(self, stamp):
+    def send_pose(self, stamp):
+        """The base at the origin facing +x, at ``stamp``."""
         from nav_msgs.msg import Odometry
 
+        from dgn_ros.nodes.tf_io import transform_stamped
+
+        if self.pose_source == "tf":
+            self.tf.send([transform_stamped("odom", "base_link", stamp, np.eye(4))])
+            return
         msg = Odometry()
         msg.header.stamp = stamp
         msg.header.frame_id, msg.child_frame_id = "odom", "base_link"
         msg.pose.pose.orientation.w = 1.0
         self.odom.publish(msg)
 
-    def send_frame(self, *, odom=True, color_encoding="rgb8", depth=None, depth_encoding="16UC1",
+    def send_frame(self, *, pose=True, color_encoding="rgb8", depth=None, depth_encoding="16UC1",
                    depth_size=(HEIGHT, WIDTH), ids=True) -> int:
-        """Publish one frame (odometry first); returns its stamp in whole seconds."""
+        """Publish one frame (its pose first); returns its stamp in whole seconds."""
         from dgn_ros.nodes.ros_conversions import array_to_image
 
         stamp = self.next_stamp()
-        if odom:
-            self.send_odom(stamp)
+        fid = "camera_color_optical_frame"
+        if pose:
+            self.send_pose(stamp)
         seg = np.full((HEIGHT, WIDTH), -1, np.int32)
         seg[40:80, 60:100] = 5
         if depth is None:
@@ -196,20 +227,14 @@ class FrameFeeder:
         rgb[::8, ::8] = 255  # texture for the keypoints
         color = rgb if color_encoding == "rgb8" else rgb[..., 0].astype(np.float32)
         if ids:
-            self.ids.publish(array_to_image(seg, "32SC1", stamp))
-        self.depth.publish(array_to_image(depth, depth_encoding, stamp))
-        self.color.publish(array_to_image(color, color_encoding, stamp))
+            self.ids.publish(array_to_image(seg, "32SC1", stamp, fid))
+        self.depth.publish(array_to_image(depth, depth_encoding, stamp, fid))
+        self.color.publish(array_to_image(color, color_encoding, stamp, fid))
         return self.stamp_s
 
 
-def test_faults_warn_skip_and_recover(ros_env, procs, probe):
-    from dgn_interfaces.msg import InstanceObservationArray
-
-    obs = probe.listen(InstanceObservationArray, "dgn/observations", reliable(50))
-    node = procs([tool("perception_node"), "--ros-args", *PERCEPTION_GT,
-                  "-p", "max_pose_age_s:=0.2"], ros_env)
-    node.wait_for("perception_node ready", timeout=60)
-    feed = FrameFeeder(probe)
+def fault_checker(probe, node, feed, obs):
+    """``fault(text, send, ...)``: a bad frame is skipped with the warning ``text``."""
     stamps = lambda: {a.header.stamp.sec for a in obs}  # noqa: E731
 
     def fault(text, send, after=None, recover=True, period=1.0, empty_array=False):
@@ -235,19 +260,42 @@ def test_faults_warn_skip_and_recover(ros_env, procs, probe):
                          what=f"a good frame after '{text}'",
                          every=lambda: good.append(feed.send_frame()), period=1.0)
 
-    fault("missing pose", lambda: feed.send_frame(odom=False), recover=False)
-    fault("missing camera_info", feed.send_frame, after=feed.send_info)
-    assert node.popen.poll() is None
+    return fault, stamps
 
-    # geometry of the good frame: camera 0.9 m up looking along +x, box centre at 2 m
+
+def assert_chair_geometry(obs):
+    """The good frame's geometry: camera 0.9 m up looking along +x, box centre at 2 m."""
     o = next(a for a in obs if a.observations).observations[0]
     assert o.category == "Chair" and o.instance_hint == 5
     assert math.isclose(o.position.x, 2.0, abs_tol=0.02)
     assert abs(o.position.y) < 0.05 and math.isclose(o.position.z, 0.9, abs_tol=0.05)
     assert list(o.bbox) == [60.0, 40.0, 100.0, 80.0]
 
-    # a later frame without any newer pose: the last odometry is seconds old
-    fault("stale pose", lambda: feed.send_frame(odom=False))
+
+def test_faults_warn_skip_and_recover(ros_env, procs, probe):
+    """Every frame fault of the issue with the default pose source, TF."""
+    from dgn_interfaces.msg import InstanceObservationArray
+
+    obs = probe.listen(InstanceObservationArray, "dgn/observations", reliable(50))
+    node = procs([tool("perception_node"), "--ros-args", *PERCEPTION_GT,
+                  "-p", "max_pose_age_s:=0.2"], ros_env)
+    node.wait_for("perception_node ready", timeout=60)
+    feed = FrameFeeder(probe)
+    fault, stamps = fault_checker(probe, node, feed, obs)
+
+    # nothing on /tf at all, then a base pose and map → odom but no camera frame
+    fault("missing TF map → base_link: target frame 'map' is unknown (frames received: none)",
+          lambda: feed.send_frame(pose=False), recover=False)
+    feed.send_static_tf(camera=False)
+    fault("missing TF map → camera_color_optical_frame: source frame "
+          "'camera_color_optical_frame' is unknown", feed.send_frame, recover=False)
+    feed.send_static_tf()
+    fault("missing camera_info", feed.send_frame, after=feed.send_info)
+    assert node.popen.poll() is None
+    assert_chair_geometry(obs)
+    # a later frame with no newer transform: odom → base_link is a second old
+    fault("stale TF: odom → base_link at", lambda: feed.send_frame(pose=False))
+
     fault("encoding '32FC1' is not supported", lambda: feed.send_frame(color_encoding="32FC1"))
     fault("depth image: encoding 'mono8' is not supported",
           lambda: feed.send_frame(depth=np.full((HEIGHT, WIDTH), 2, np.uint8),
@@ -271,4 +319,22 @@ def test_faults_warn_skip_and_recover(ros_env, procs, probe):
                                                                depth_encoding="32FC1")))
     a = next(a for a in obs if a.header.stamp.sec in sent)
     assert math.isclose(a.observations[0].position.x, 2.0, abs_tol=0.02)
+    assert node.popen.poll() is None
+
+
+def test_odometry_pose_source(ros_env, procs, probe):
+    """pose_source odom: odometry times the camera_* extrinsics; missing and stale odometry."""
+    from dgn_interfaces.msg import InstanceObservationArray
+
+    obs = probe.listen(InstanceObservationArray, "dgn/observations", reliable(50))
+    node = procs([tool("perception_node"), "--ros-args", *PERCEPTION_GT,
+                  "-p", "pose_source:=odom", "-p", "max_pose_age_s:=0.2"], ros_env)
+    node.wait_for("perception_node ready", timeout=60)
+    feed = FrameFeeder(probe, pose_source="odom")
+    feed.send_info()
+    fault, _ = fault_checker(probe, node, feed, obs)
+    fault("missing pose: no odometry received yet on /odom",
+          lambda: feed.send_frame(pose=False))
+    assert_chair_geometry(obs)
+    fault("stale pose: nearest odometry is", lambda: feed.send_frame(pose=False))
     assert node.popen.poll() is None

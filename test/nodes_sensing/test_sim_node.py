@@ -6,6 +6,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 from dgn_ros.sim.episodes import load_episodes
 from ros_procs import tool
@@ -36,6 +37,15 @@ def test_load_episode_step_and_cmd_vel(ros_env, procs, probe, episodes_file):
     ids = probe.listen(Image, "sim/instance_ids", reliable())
     odoms = probe.listen(Odometry, "odom", reliable())
     clocks = probe.listen(Clock, "/clock", reliable())
+    from tf2_msgs.msg import TFMessage
+
+    from dgn_ros.core.transform_buffer import TransformBuffer
+    from dgn_ros.nodes.tf_io import TF_QOS, TF_STATIC_QOS, TransformListener
+
+    tf_dynamic = probe.listen(TFMessage, "/tf", TF_QOS)
+    tf_static = probe.listen(TFMessage, "/tf_static", TF_STATIC_QOS)
+    tree = TransformBuffer()
+    TransformListener(probe.node, tree)
     dones = probe.listen(UInt64, "sim/step_done", reliable())
     labels = probe.listen(String, "sim/instance_labels", latched())
     truth = probe.listen(String, "sim/episode", latched())
@@ -109,6 +119,21 @@ def test_load_episode_step_and_cmd_vel(ros_env, procs, probe, episodes_file):
     assert math.isclose(o1.position.x - o0.position.x, 0.25 * math.cos(yaw), abs_tol=1e-5)
     assert math.isclose(o1.position.y - o0.position.y, 0.25 * math.sin(yaw), abs_tol=1e-5)
     assert not np.array_equal(image_array(colors[-1]), image_array(first))
+
+    # TF: the latched static tree (map → odom → base_link → camera_link → optical) and
+    # odom → base_link with every frame's stamp; the camera pose equals the simulator's
+    probe.spin_until(lambda: tf_static and tf_dynamic, what="/tf and /tf_static")
+    assert {t.child_frame_id for t in tf_static[-1].transforms} == {
+        "odom", "camera_link", "camera_color_optical_frame"}
+    assert all(t.header.frame_id == "odom" and t.child_frame_id == "base_link"
+               for m in tf_dynamic for t in m.transforms)
+    stamp = stamp_to_ns(colors[-1].header.stamp)
+    probe.spin_until(lambda: stamp in {stamp_to_ns(t.header.stamp) for m in tf_dynamic
+                                       for t in m.transforms}, what="/tf at the frame stamp")
+    T = tree.lookup("map", "camera_color_optical_frame", stamp)
+    assert T[:3, 3] == pytest.approx([o1.position.x, o1.position.y, 0.9], abs=1e-6)
+    assert T[:3, 2] == pytest.approx([math.cos(yaw), math.sin(yaw), 0.0], abs=1e-6)  # optical z
+    assert T[:3, 1] == pytest.approx([0.0, 0.0, -1.0], abs=1e-6)  # optical y: down
 
     # Done: no motion, still a frame and step_done; an unknown action is reported
     pub.publish(DiscreteAction(action="Done", sequence=8))

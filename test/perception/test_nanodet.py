@@ -94,6 +94,49 @@ def test_nanodet_on_skimage_photos_and_the_tum_office(nanodet, tum_pairs, load_r
     assert len(bottles) >= 2, bottles
 
 
+def test_nanodet_at_320_matches_its_reference_and_still_finds_beds_and_chairs(
+        nanodet_files, frames_dir, load_rgb):
+    """The 320 x 320 build (resize sizes re-derived from their scales) is the same network:
+    the ONNX model equals the numpy forward of the resized graph, the detector picks it for
+    input_size 320, and on the renders it keeps most of what 416 finds."""
+    from dgn_ros.perception.models.fetch import ensure_model
+
+    files = ensure_model("nanodet-m-320")
+    graph = tfjs_graph.with_input_size(nanodet_graph(), 320, 320)
+    assert graph.inputs["input_1"][0] == [1, 3, 320, 320]
+    names = nanodet_output_names(graph)
+    rgb = load_rgb(frames_dir / THOR_3 / "waypoint_03_rgb.png")
+    bgr = cv2.resize(rgb, (320, 320))[:, :, ::-1].astype(np.float32)
+    blob = ((bgr - NanoDetDetector.MEAN) / NanoDetDetector.STD).transpose(2, 0, 1)[None]
+    ref = tfjs_graph.reference_forward(graph, {"input_1": blob})
+    session = open_session(files["onnx"])
+    got = dict(zip([o.name for o in session.get_outputs()],
+                   session.run(None, {"input": np.ascontiguousarray(blob)})))
+    assert got["cls_s8"].shape == (1, 40 * 40, 80) and got["box_s32"].shape == (1, 10 * 10, 44)
+    for node, name in names.items():
+        np.testing.assert_allclose(got[name], ref[node], atol=1e-4 if "box" in name else 1e-5)
+
+    det320 = make_detector("nanodet", input_size=320, score_threshold=0.3)
+    assert det320.model_path == files["onnx"] and det320.input_hw == (320, 320)
+    small = {}
+    for size, det in ((320, det320), (416, make_detector("nanodet", score_threshold=0.3))):
+        found = [{d.label for d in det.detect(cv2.resize(load_rgb(p), (320, 240),
+                                                         interpolation=cv2.INTER_AREA))}
+                 for p in sorted((frames_dir / "thor-render").glob("*/*_rgb.png"))]
+        small[size] = {c: sum(c in f for f in found) for c in ("bed", "chair")}
+    # measured: 416 finds bed 11, chair 11 frames; 320 bed 10, chair 7 (faster, less recall)
+    assert small[320]["bed"] >= 8 and small[320]["chair"] >= 5, small
+    assert small[416]["bed"] >= small[320]["bed"] - 1, small
+    with pytest.raises(ValueError, match="exists for input sizes 320, 416, not 384"):
+        make_detector("nanodet", input_size=384)
+
+
+def test_with_input_size_refuses_sizes_the_network_cannot_divide():
+    with pytest.raises(ValueError, match=r"resize .* would map 10x7.5 to 20x15 cells .* use a "
+                                         r"multiple of 32"):
+        tfjs_graph.with_input_size(nanodet_graph(), 240, 320)
+
+
 def _tiny_tfjs(nodes, weights_manifest, fmt="graph-model"):
     return json.dumps({"format": fmt, "modelTopology": {"node": nodes},
                        "weightsManifest": [{"paths": ["w.bin"], "weights": weights_manifest}]})

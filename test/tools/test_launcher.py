@@ -203,7 +203,7 @@ def test_launch_ros_translation_matches_command():
     player = next(n for n in graph.nodes if n.name == "bag_player")
     assert player.launch_ros_kwargs()["arguments"][:2] == ["/data/b", "--clock"]
     perception = next(n for n in graph.nodes if n.name == "perception_node")
-    assert {"detector_backend": "nanodet", "reliability": "reliable"} in \
+    assert {"detector_backend": "nanodet", "reliability": "reliable", "pose_source": "tf"} in \
         perception.launch_ros_kwargs()["parameters"]
 
 

@@ -85,14 +85,14 @@ def nanodet_graph(cache: str | os.PathLike | None = None) -> tfjs_graph.TfjsGrap
 
 def nanodet_output_names(graph: tfjs_graph.TfjsGraph) -> dict[str, str]:
     """``cls_s8``/``box_s8``/... for the graph outputs, from their shapes ([1, N, 80|44])."""
-    side = graph.inputs[next(iter(graph.inputs))][0][2]
+    height, width = graph.inputs[next(iter(graph.inputs))][0][2:4]
     shapes = {n: s for n, s in tfjs_graph.static_shapes(graph).items() if n in graph.outputs}
     names = {}
     for node, shape in shapes.items():
         if len(shape) != 3 or shape[2] not in (80, 44):
             raise ModelFileError(f"NanoDet output {node} has shape {shape}; expected [1, N, 80] "
                                  "or [1, N, 44]")
-        stride = int(round(side / np.sqrt(shape[1])))
+        stride = int(round(np.sqrt(height * width / shape[1])))
         names[node] = f"{'cls' if shape[2] == 80 else 'box'}_s{stride}"
     if sorted(names.values()) != sorted(f"{k}_s{s}" for k in ("cls", "box") for s in (8, 16, 32)):
         raise ModelFileError(f"NanoDet outputs {sorted(names.values())}: expected class and box "
@@ -100,20 +100,24 @@ def nanodet_output_names(graph: tfjs_graph.TfjsGraph) -> dict[str, str]:
     return names
 
 
-def build_nanodet(cache: str | os.PathLike | None) -> BuildResult:
+def build_nanodet(cache: str | os.PathLike | None, input_size: int | None = None) -> BuildResult:
     """NanoDet-m tfjs graph from human-models → ONNX, checked against the numpy reference.
 
-    The input stays as the graph has it, ``input`` [1, 3, 416, 416] BGR normalised (DESIGN §6);
-    outputs are renamed by role and stride (``cls_s8`` [1, 2704, 80] sigmoid scores, ``box_s8``
-    [1, 2704, 44] side-bin logits, ...), ordered by stride.
+    The input is ``input`` [1, 3, S, S] BGR normalised (DESIGN §6), S = 416 as the graph has it
+    or ``input_size`` (:func:`tfjs_graph.with_input_size`; NanoDet-m was trained at 320, and
+    320 costs 0.59 of 416's arithmetic); outputs are renamed by role and stride (``cls_s8``
+    [1, N8, 80] sigmoid scores, ``box_s8`` [1, N8, 44] side-bin logits, ...), ordered by stride.
     """
     graph = nanodet_graph(cache)
+    if input_size is not None:
+        graph = tfjs_graph.with_input_size(graph, input_size, input_size)
     names = nanodet_output_names(graph)
     graph.outputs.sort(key=lambda n: (int(names[n].split("_s")[1]), names[n]))
     (input_name,) = graph.inputs
     model = tfjs_graph.to_onnx(graph, names, input_name="input", doc=(
         f"NanoDet-m (Apache-2.0) from npm {HUMAN_MODELS.name}@{HUMAN_MODELS.version} "
-        f"{NANODET_MEMBERS['graph']}, converted by dgn_ros"))
+        f"{NANODET_MEMBERS['graph']}, converted by dgn_ros, input "
+        f"{graph.inputs[input_name][0][3]}x{graph.inputs[input_name][0][2]}"))
     data = model.SerializeToString()
 
     import onnxruntime as ort
@@ -160,9 +164,11 @@ MODELS: dict[str, tuple[Callable[[str | os.PathLike | None], BuildResult], dict[
     "yolov3-tiny": (build_yolov3_tiny, {"onnx": "yolov3-tiny.onnx", "names": "coco.names"}),
     "xfeat": (build_xfeat, {"onnx": "xfeat.onnx"}),
     "nanodet-m": (build_nanodet, {"onnx": "nanodet-m.onnx", "names": "nanodet-m.names"}),
+    "nanodet-m-320": (lambda cache: build_nanodet(cache, 320),
+                      {"onnx": "nanodet-m-320.onnx", "names": "nanodet-m.names"}),
 }
 MODEL_NAMES = tuple(MODELS)
-DEFAULT_MODELS = ("yolov3-tiny", "xfeat", "nanodet-m")
+DEFAULT_MODELS = ("yolov3-tiny", "xfeat", "nanodet-m", "nanodet-m-320")
 
 
 def _cached(name: str, folder: Path) -> dict[str, Path] | None:

@@ -326,6 +326,46 @@ def reference_forward(graph: TfjsGraph, feeds: Mapping[str, np.ndarray]
     return {name: values[name] for name in graph.outputs}
 
 
+def with_input_size(graph: TfjsGraph, height: int, width: int) -> TfjsGraph:
+    """A copy of a single-input NCHW image graph for an input of ``height`` x ``width``.
+
+    Why: a converted graph bakes its spatial size into the output sizes of ``ResizeBilinear``
+    (NanoDet-m's FPN upsamples 13 → 26 → 52 and back, for 416 x 416); convolutions, pads,
+    reshapes with -1 and the rest work at any size. Each resize keeps its scale (out / in per
+    axis, 2 or 0.5 in NanoDet), its input size scaling with the image. Sizes at which some
+    feature map would not have a whole number of cells (not a multiple of the network's
+    largest stride) are refused with the resize that breaks.
+    """
+    if len(graph.inputs) != 1:
+        raise ValueError("with_input_size needs a graph with exactly one input")
+    (name,) = graph.inputs
+    shape, dtype = graph.inputs[name]
+    if len(shape) != 4 or min(shape[2], shape[3]) <= 0:
+        raise ValueError(f"input {name} has shape {shape}; expected a fixed [N, C, H, W]")
+    if height <= 0 or width <= 0:
+        raise ValueError(f"input size must be positive, got {width}x{height}")
+    old = static_shapes(graph)
+    fy, fx = height / shape[2], width / shape[3]
+    nodes = {k: TfjsNode(v.name, v.op, list(v.inputs), v.attr) for k, v in graph.nodes.items()}
+    constants = dict(graph.constants)
+    for node_name in graph.order:
+        node = nodes[node_name]
+        if node.op != "ResizeBilinear":
+            continue
+        (ih, iw), (oh, ow) = old[_producer(node.inputs[0])[0]][1:3], old[node_name][1:3]
+        new_in, new_out = (ih * fy, iw * fx), (oh * fy, ow * fx)
+        if any(abs(v - round(v)) > 1e-9 for v in (*new_in, *new_out)):
+            raise ValueError(f"input {width}x{height}: resize {node_name} would map "
+                             f"{new_in[1]:g}x{new_in[0]:g} to {new_out[1]:g}x{new_out[0]:g} "
+                             f"cells (at {shape[3]}x{shape[2]}: {iw}x{ih} to {ow}x{oh}); use "
+                             f"a multiple of {int(shape[2] // min(ih, oh))}")
+        key = f"{node_name}__size_{height}x{width}"
+        constants[key] = np.array([round(new_out[0]), round(new_out[1])], np.int32)
+        node.inputs[1] = key
+    inputs = {name: ([shape[0], shape[1], height, width], dtype)}
+    return TfjsGraph(nodes, constants, inputs, list(graph.outputs), list(graph.order))
+
+
 # --------------------------------------------------------------------------- ONNX emission
 def _constant_nodes(graph: TfjsGraph) -> dict[str, list[np.ndarray]]:
     """Values of every node computable from constants alone (folded into initializers)."""
