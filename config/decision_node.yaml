@@ -29,3 +29,4 @@
     log_priors: true
     update_ekg_at_end: true
     reset_ikg_on_goal: false    # true in launch_scripts/sim.yaml: each goal is a new house
+    resume_ikg: true            # without reset: start each goal from ikg_node's IKG (ikg/get)

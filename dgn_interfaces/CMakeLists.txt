@@ -23,6 +23,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/PlanPath.srv"
   "srv/DescribeGoalImage.srv"
   "srv/LoadEpisode.srv"
+  "srv/GetIkg.srv"
   "action/NavigateToImage.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs nav_msgs action_msgs
 )

@@ -33,7 +33,7 @@ from dgn_ros.core.config import DGNConfig
 from dgn_ros.core.decision import (Decision, DecisionContext, DecisionRule, GoalDescription,
                                    make_rule)
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
-from dgn_ros.core.ikg import InternalKnowledgeGraph
+from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph
 from dgn_ros.core.matching import KeypointMatcher, MutualNearestNeighbourMatcher
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.occupancy import OccupancyGrid, reachable_from
@@ -95,6 +95,24 @@ class Navigator:
         self._episode += 1
         rng = np.random.default_rng([self.cfg.decision.random_seed, self._episode])
         self._random_prior = dict(zip(self.ekg.categories, rng.random(len(self.ekg.categories))))
+
+    def resume_ikg(self, data: dict, where: str = "<IKG>") -> int:
+        """Go on from an IKG built before, given in the IKG file format (on a robot that keeps
+        its map: ikg_node's persistent graph at the start of a goal), so that the instances
+        seen during earlier goals are candidates from the first decision. The map grid is not
+        resumed: unknown cells are planned through (``planning.unknown_is_blocked`` false by
+        default) and the obstacles are seen again on the way. Visited marks belong to earlier
+        goals and are cleared. Returns the number of nodes; raises IKGFormatError for a graph
+        that cannot be read or whose categories are not the EKG's."""
+        ikg = InternalKnowledgeGraph.from_dict(data, self.cfg.ikg, self.matcher, where=where)
+        if list(ikg.categories) != list(self.ekg.categories):
+            raise IKGFormatError(f"{where}: the IKG's {len(ikg.categories)} categories are not "
+                                 f"the EKG's {len(self.ekg.categories)}")
+        for nid in ikg.node_ids:
+            ikg.mark_visited(nid, False)
+        self.ikg = ikg
+        self.excluded = set()
+        return len(ikg)
 
     def set_goal(self, goal: GoalDescription) -> None:
         cat = coco_to_thor(goal.category, set(self.ekg.categories)) or goal.category

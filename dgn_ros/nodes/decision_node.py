@@ -113,6 +113,10 @@ PARAMETERS = [
     ParameterSpec("reset_ikg_on_goal", False,
                   "call ikg/reset when a goal starts (a new environment per goal, as in "
                   "simulator episodes; leave false on a robot that keeps its map)"),
+    ParameterSpec("resume_ikg", True,
+                  "without reset_ikg_on_goal: start each goal from ikg_node's persistent IKG "
+                  "(ikg/get), so that instances seen in earlier goals or before a restart are "
+                  "candidates from the first step; false: every goal starts from an empty IKG"),
 ]
 
 
@@ -243,6 +247,9 @@ class DecisionNode(Node):
         self.priors_client = io.create_client(QueryPriors, "query_priors", callback_group=cb)
         self.update_client = io.create_client(Trigger, "ekg/update_from_ikg", callback_group=cb)
         self.ikg_reset_client = io.create_client(Trigger, "ikg/reset", callback_group=cb)
+        from dgn_interfaces.srv import GetIkg
+
+        self.ikg_get_client = io.create_client(GetIkg, "ikg/get", callback_group=cb)
         self.server = ActionServer(io, NavigateToImage, "navigate_to_image",
                                    execute_callback=self.execute,
                                    goal_callback=self.on_goal, cancel_callback=self.on_cancel,
@@ -358,6 +365,7 @@ class DecisionNode(Node):
         nav = Navigator(self.dgn_cfg, ExternalKnowledgeGraph.from_dict(self.ekg_dict))
         self.navigator = nav
         nav.reset()
+        self.resume_ikg(nav)
         nav.set_goal(GoalDescription(
             category,
             keypoints if p["use_goal_keypoints"] else np.zeros((0, 2), np.float32),
@@ -480,6 +488,33 @@ class DecisionNode(Node):
         resp = self._call(self.ikg_reset_client, Trigger.Request(), 5.0)
         if resp is None or not resp.success:
             self.diag.problem("ikg/reset failed" + (f": {resp.message}" if resp else ""))
+
+    def resume_ikg(self, nav: Navigator) -> None:
+        """Seed the navigator with ikg_node's graph (``resume_ikg``, robot keeping its map)."""
+        from dgn_interfaces.srv import GetIkg
+
+        p = self.params
+        if p["reset_ikg_on_goal"] or not p["resume_ikg"] or not p["use_ikg"]:
+            return
+        if not self.ikg_get_client.wait_for_service(timeout_sec=2.0):
+            self.diag.problem("resume_ikg: ikg/get is not available (is ikg_node running?): "
+                              "starting from an empty IKG")
+            return
+        resp = self._call(self.ikg_get_client, GetIkg.Request(), 10.0)
+        if resp is None or not resp.success:
+            self.diag.problem("resume_ikg: ikg/get failed" +
+                              (f": {resp.message}" if resp else " (no answer in 10 s)") +
+                              "; starting from an empty IKG")
+            return
+        import json
+
+        try:
+            n = nav.resume_ikg(json.loads(resp.graph_json), where="ikg/get")
+        except ValueError as exc:  # IKGFormatError, JSONDecodeError
+            self.diag.problem(f"resume_ikg: {exc}; starting from an empty IKG")
+            return
+        self.get_logger().info(f"resumed the IKG of ikg_node: {n} nodes, revision "
+                               f"{resp.revision}")
 
     def update_ekg(self) -> None:
         from std_srvs.srv import Trigger

@@ -16,7 +16,9 @@ see only the obstacles integrated so far; with no grid at all the obstacle fract
 Persistence: the graph is saved atomically to ``save_file`` every ``save_period_s`` (0: after
 every update), on ``ikg/save`` and on shutdown; on start it resumes from ``save_file`` when it
 exists (``resume``). A damaged file stops the node with one error line (exit code 2) instead
-of silently starting empty. ``ikg/reset`` clears the graph for a new episode.
+of silently starting empty. ``ikg/reset`` clears the graph for a new episode. ``ikg/get``
+(dgn_interfaces/GetIkg) answers the whole graph in the file format, descriptors and colour
+histograms included (decision_node starts a goal from it when the robot keeps its map).
 
     ros2 run dgn_ros ikg_node --ros-args -p save_file:=/tmp/ikg.json
 """
@@ -244,6 +246,7 @@ class IkgNode(Node):
     def __init__(self):
         super().__init__("ikg_node")
         from dgn_interfaces.msg import IkgSnapshot, InstanceObservationArray
+        from dgn_interfaces.srv import GetIkg
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import CameraInfo, Image
         from std_srvs.srv import Trigger
@@ -286,6 +289,7 @@ class IkgNode(Node):
                                      self.on_info, qos)
         self.create_service(Trigger, "ikg/save", self.on_save)
         self.create_service(Trigger, "ikg/reset", self.on_reset)
+        self.create_service(GetIkg, "ikg/get", self.on_get)
         self.create_timer(p["marker_period_s"], self.publish_markers)
         if p["save_period_s"] > 0 and self.save_file is not None:
             self.create_timer(p["save_period_s"], self.periodic_save)
@@ -400,6 +404,16 @@ class IkgNode(Node):
         response.success = path is not None
         response.message = (f"saved {len(self.mapper.ikg)} nodes to {path}" if path
                             else "save_file is empty: saving is disabled")
+        return response
+
+    def on_get(self, request, response):
+        response.header.frame_id = self.params["frame_id"]
+        response.header.stamp = self._last_stamp
+        response.revision = int(self.mapper.revision)
+        response.graph_json = json.dumps(self.mapper.ikg.to_dict())
+        response.success = True
+        response.message = (f"{len(self.mapper.ikg)} nodes, "
+                            f"{self.mapper.ikg.graph.number_of_edges()} edges")
         return response
 
     def on_reset(self, request, response):

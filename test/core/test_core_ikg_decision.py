@@ -326,3 +326,31 @@ def test_exploration_skips_frontiers_the_robot_cannot_reach(shipped_ekg):
                                                               grid.world_to_cell(*robot)))
     d = explore_nearest_frontier(seeing)
     assert d.kind == "explore" and d.target_xy[0] < -2.5      # the reachable west edge
+
+
+def test_resumed_ikg_makes_a_remembered_goal_a_candidate_at_once(ekg):
+    """A robot that keeps its map: the IKG of an earlier goal (ikg_node's, through ikg/get)
+    seeds the navigator, so a pillow seen before is approached with no exploration although
+    it is not in view now; visited marks of the earlier goal are cleared."""
+    objs = [("Bed", (2.5, -2.5, 0.3)), ("Pillow", (3.0, -3.0, 0.6))]
+    first = _room_navigator(ekg, goal="Bed")
+    pose, t = _run(first, objs)
+    assert t < 200 and first.ikg.nodes_of("Pillow")
+    saved = json.loads(json.dumps(first.ikg.to_dict()))  # through the wire format
+    for node in saved["nodes"]:
+        node["visited"] = True  # as sub-targets reached during the earlier goal
+
+    resumed = _room_navigator(ekg, goal="Pillow", **{"navigator.scan_at_start": False})
+    assert resumed.resume_ikg(saved, where="test") == len(first.ikg)
+    assert not any(resumed.ikg.node(n)["visited"] for n in resumed.ikg.node_ids)
+    pillow = resumed.ikg.nodes_of("Pillow")[0]
+    assert resumed.decide((0.0, 0.0, 0.0)).node_id == pillow   # no exploring first
+    pose, actions = _run_with_camera(resumed, [], steps=80)    # never in view this time
+    assert actions[-1] == "Done" and math.hypot(pose[0] - 3.0, pose[1] + 3.0) <= 1.0
+
+    fresh = _room_navigator(ekg, goal="Pillow", **{"navigator.scan_at_start": False})
+    _sense(fresh.grid, (0.0, 0.0, 0.0), 3.0)
+    assert fresh.decide((0.0, 0.0, 0.0)).kind == "explore"     # what resuming saves
+    bad = dict(saved, categories=saved["categories"][:-1])
+    with pytest.raises(IKGFormatError, match="test"):
+        fresh.resume_ikg(bad, where="test")

@@ -1,6 +1,7 @@
 """decision_node as a separate process against a lock-step stand-in simulator in the test
 (graph_helpers.FakeSim): the action loop, feedback, sequences, cancel, the goal_category
-fallback without describe_goal_image, and the message conversions."""
+fallback without describe_goal_image, a goal started from ikg_node's persistent IKG, and the
+message conversions."""
 
 import numpy as np
 import pytest
@@ -103,6 +104,40 @@ def test_goal_without_category_is_aborted_clearly(procs, ros_env, client_node):
     assert "describe_goal_image is not available" in res.result.message
     assert "goal_category is empty" in res.result.message
     dec.wait_for(r"goal aborted", timeout=5)
+
+
+def test_goal_starts_from_the_ikg_node_graph(procs, ros_env, client_node, tmp_path):
+    """A robot that keeps its map: ikg_node resumes its saved IKG (a television 1.5 m ahead,
+    seen in an earlier session); at the goal's start decision_node asks ikg/get and heads for
+    it at once, although the camera never reports it this time."""
+    from dgn_ros.core.ekg import ExternalKnowledgeGraph
+    from dgn_ros.core.ikg import InternalKnowledgeGraph
+    from dgn_ros.core.observation import InstanceObservation
+
+    ikg = InternalKnowledgeGraph(ExternalKnowledgeGraph.load().categories)
+    ikg.add_observations([InstanceObservation(
+        "Television", 0.9, (0.0, 0.0, 1.0, 1.0), np.array([1.5, 0.0, 0.5]),
+        np.zeros((0, 2), np.float32), np.zeros((0, 0), np.float32), 1.0)], None, (0.0, 0.0))
+    ikg.save(tmp_path / "ikg.json")
+    ikg_node = procs([tool("ikg_node"), "--ros-args", "-p", f"save_file:={tmp_path / 'ikg.json'}",
+                      "-p", "use_depth_grid:=false"], ros_env)
+    ikg_node.wait_for(r"resumed IKG from .*: 1 nodes", timeout=40)
+    dec = start_decision(procs, ros_env, "goal_category:=Television")
+    sim = FakeSim(client_node, objects=[])  # nothing in view, ever
+    wait_until(sim.connected, 20, "decision node subscribed")
+    sim.publish_frame()
+    client, Action = action_client(client_node)
+    feedback = record_action_feedback(client_node, Action, "navigate_to_image")
+    handle = wait_future(client.send_goal_async(Action.Goal(goal_image=goal_image_msg(),
+                                                            max_steps=30)), 20)
+    result = wait_future(handle.get_result_async(), 90).result
+    dec.wait_for(r"resumed the IKG of ikg_node: 1 nodes", timeout=5)
+    wait_until(lambda: feedback and feedback[-1].state == "done", 10, "the final feedback")
+    first = next(f for f in feedback if f.state not in ("describing_goal",))
+    assert first.step == 1 and first.current_subtarget_category == "Television"
+    assert first.current_subtarget_position.x == pytest.approx(1.5, abs=0.01)
+    assert result.success and result.steps <= 6  # straight there: no look-around, no search
+    assert sim.actions[0][0] == "MoveAhead"
 
 
 def test_observation_array_conversion():
