@@ -4,13 +4,17 @@
                         [--out report.json]
 
 The bag holds what sim_node publishes (graph.md topic names): the colour and aligned depth
-images, camera_info, ``odom``, and the simulator's ground truth ``sim/instance_ids`` (32SC1,
-same stamp as the colour image) with ``sim/instance_labels`` (latched JSON {id: type}); the
-optional ``sim/episode`` marks episode boundaries (without it a changed label map does).
-Every frame is run in-process through the same code as the nodes: the perception pipeline
-(:class:`InstancePerception`, as perception_node) and :class:`IkgMapper` (as ikg_node), with
-the camera pose = odometry pose composed with the camera extrinsics (``--camera-height-m``,
-``--camera-pitch-deg``, ``--camera-forward-m``, as perception_node's parameters).
+images, camera_info, the poses (``/tf`` + ``/tf_static``, or ``odom``), and the simulator's
+ground truth ``sim/instance_ids`` (32SC1, same stamp as the colour image) with
+``sim/instance_labels`` (latched JSON {id: type}); the optional ``sim/episode`` marks episode
+boundaries (without it a changed label map does). Every frame is run in-process through the
+same code as the nodes: the perception pipeline (:class:`InstancePerception`, as
+perception_node) and :class:`IkgMapper` (as ikg_node). The camera pose is, as in
+perception_node, the TF lookup ``--map-frame →`` the image's frame_id at its stamp (the
+recorded tree in a :class:`TransformBuffer`; ``--pose-source auto`` takes TF when the bag has
+``/tf`` and ``/tf_static``), or the nearest odometry pose composed with the camera extrinsics
+(``--camera-height-m``, ``--camera-pitch-deg``, ``--camera-forward-m``). A frame with no pose
+within ``--max-pose-age-s`` is skipped and counted (``frames_without_pose``).
 
 Scoring, per episode and in total:
 
@@ -46,6 +50,8 @@ COLOR_TOPIC = "/camera/camera/color/image_raw"
 DEPTH_TOPIC = "/camera/camera/aligned_depth_to_color/image_raw"
 INFO_TOPIC = "/camera/camera/color/camera_info"
 ODOM_TOPIC = "/odom"
+TF_TOPIC = "/tf"
+TF_STATIC_TOPIC = "/tf_static"
 IDS_TOPIC = "/sim/instance_ids"
 LABELS_TOPIC = "/sim/instance_labels"
 EPISODE_TOPIC = "/sim/episode"
@@ -58,6 +64,7 @@ class EpisodeScore:
 
     episode: str
     frames: int = 0
+    frames_without_pose: int = 0
     visible_instances: int = 0
     ikg_nodes: int = 0
     true_positives: int = 0
@@ -94,6 +101,7 @@ class _Episode:
         self.votes: dict[int, Counter] = defaultdict(Counter)
         self.visible: set[int] = set()
         self.frames = 0
+        self.frames_without_pose = 0
         self.perception = None
         self.perception_key = None
         self.recorded = None
@@ -111,9 +119,16 @@ def _parse_args(argv):
     p.add_argument("--perception-config", default=None, help="perception YAML (default shipped)")
     p.add_argument("--config", default=None, help="DGN config YAML (default config/dgn.yaml)")
     p.add_argument("--ekg", default=None, help="EKG file (vocabulary); default the config's")
-    p.add_argument("--camera-height-m", type=float, default=0.9)
-    p.add_argument("--camera-pitch-deg", type=float, default=0.0)
-    p.add_argument("--camera-forward-m", type=float, default=0.0)
+    p.add_argument("--pose-source", default="auto", choices=("auto", "tf", "odom"),
+                   help="camera poses from the recorded TF tree or from odometry + extrinsics "
+                        "(auto: tf when the bag has /tf and /tf_static)")
+    p.add_argument("--map-frame", default="map", help="TF: fixed frame (default map)")
+    p.add_argument("--base-frame", default="base_link", help="TF: base frame")
+    p.add_argument("--max-pose-age-s", type=float, default=0.25,
+                   help="largest gap between a frame and its nearest pose sample")
+    p.add_argument("--camera-height-m", type=float, default=0.9, help="odom only")
+    p.add_argument("--camera-pitch-deg", type=float, default=0.0, help="odom only")
+    p.add_argument("--camera-forward-m", type=float, default=0.0, help="odom only")
     p.add_argument("--min-pixels", type=int, default=50,
                    help="pixels an instance needs in one frame to count as visible")
     p.add_argument("--position-tolerance-m", type=float, default=0.3,
@@ -161,6 +176,7 @@ class ReplayEvaluation:
         self.T_base_camera = base_to_optical(args.camera_height_m, args.camera_pitch_deg,
                                              args.camera_forward_m)
         self.scores: list[EpisodeScore] = []
+        self.pose_source = args.pose_source
 
     # ---- frame handling -----------------------------------------------------------------
 
@@ -176,9 +192,29 @@ class ReplayEvaluation:
             ep.perception_key = key
         return ep.perception
 
-    def _process(self, ep: _Episode, frame: dict, info, odom_poses: list) -> None:
-        from dgn_ros.nodes.ros_conversions import (color_to_rgb, depth_to_metres,
-                                                   intrinsics_matrix, pose_matrix)
+    def _poses(self, frame: dict, odom_poses: list, tf) -> tuple[np.ndarray, np.ndarray] | None:
+        """(T_map_base, T_map_camera) of the frame, None when no pose is near enough."""
+        from dgn_ros.core.transform_buffer import TransformError
+        from dgn_ros.nodes.ros_conversions import pose_matrix
+
+        st, tol = frame["stamp"], int(self.args.max_pose_age_s * 1e9)
+        if tf is not None:
+            camera = frame["color"].header.frame_id.lstrip("/")
+            try:
+                return (tf.lookup(self.args.map_frame, self.args.base_frame, st, tol),
+                        tf.lookup(self.args.map_frame, camera, st, tol))
+            except TransformError:
+                return None
+        if not odom_poses:
+            return None
+        s, odom = min(odom_poses, key=lambda o: abs(o[0] - st))
+        if abs(s - st) > tol:
+            return None
+        T_map_base = pose_matrix(odom.position, odom.orientation)
+        return T_map_base, T_map_base @ self.T_base_camera
+
+    def _process(self, ep: _Episode, frame: dict, info, odom_poses: list, tf=None) -> None:
+        from dgn_ros.nodes.ros_conversions import color_to_rgb, depth_to_metres, intrinsics_matrix
 
         rgb = color_to_rgb(frame["color"])
         depth = depth_to_metres(frame["depth"])
@@ -187,9 +223,11 @@ class ReplayEvaluation:
             raise ToolError(f"frame at {frame['stamp']} ns: colour {rgb.shape[:2]}, depth "
                             f"{depth.shape}, instance ids {ids_img.shape} differ in size")
         K = intrinsics_matrix(info, rgb.shape[1], rgb.shape[0])
-        odom = min(odom_poses, key=lambda o: abs(o[0] - frame["stamp"]))[1]
-        T_map_base = pose_matrix(odom.position, odom.orientation)
-        T = T_map_base @ self.T_base_camera
+        poses = self._poses(frame, odom_poses, tf)
+        if poses is None:
+            ep.frames_without_pose += 1
+            return
+        T_map_base, T = poses
         ids, counts = np.unique(ids_img[ids_img >= 0], return_counts=True)
         known = set(ep.mapper.categories)
         for i, c in zip(ids, counts):
@@ -214,7 +252,7 @@ class ReplayEvaluation:
     def _score(self, ep: _Episode) -> EpisodeScore:
         ikg = ep.mapper.ikg
         s = EpisodeScore(ep.name, frames=ep.frames, visible_instances=len(ep.visible),
-                         ikg_nodes=len(ikg))
+                         ikg_nodes=len(ikg), frames_without_pose=ep.frames_without_pose)
         ranked = sorted(ikg.node_ids, key=lambda n: -sum(ep.votes[n].values()))
         claimed: set[int] = set()
         for nid in ranked:
@@ -260,7 +298,12 @@ class ReplayEvaluation:
                              LABELS_TOPIC, EPISODE_TOPIC, IKG_TOPIC))
         with BagReader(self.args.bag) as reader:
             topics = {i.name for i in reader.topic_infos()}
-            need = [COLOR, DEPTH, INFO, ODOM, IDS, LABELS]
+            source = self.args.pose_source
+            if source == "auto":
+                source = "tf" if {TF_TOPIC, TF_STATIC_TOPIC} <= topics else "odom"
+            self.pose_source = source
+            poses_needed = [TF_TOPIC, TF_STATIC_TOPIC] if source == "tf" else [ODOM]
+            need = [COLOR, DEPTH, INFO, *poses_needed, IDS, LABELS]
             missing = [t for t in need if t not in topics]
             if missing:
                 raise ToolError(f"bag {self.args.bag}: no topic {', '.join(missing)} (a sim "
@@ -271,6 +314,11 @@ class ReplayEvaluation:
             ep: _Episode | None = None
             episode_name, labels, info = "episode 0", None, None
             odom_poses: list = []
+            tf = None
+            if source == "tf":
+                from dgn_ros.core.transform_buffer import TransformBuffer
+
+                tf = TransformBuffer(cache_s=max(10.0, 2 * self.args.max_pose_age_s))
             pending: dict[int, dict] = {}
 
             def flush(before_ns: int | None) -> None:
@@ -278,10 +326,10 @@ class ReplayEvaluation:
                     if before_ns is not None and st >= before_ns:
                         break
                     fr = pending.pop(st)
-                    if ep is None or info is None or not odom_poses or not all(
+                    if ep is None or info is None or not all(
                             k in fr for k in ("color", "depth", "ids")):
                         continue    # an incomplete frame (start of the bag): skipped
-                    self._process(ep, fr, info, odom_poses)
+                    self._process(ep, fr, info, odom_poses, tf)
 
             def new_episode(name: str) -> None:
                 nonlocal ep
@@ -317,6 +365,19 @@ class ReplayEvaluation:
                 elif topic == ODOM:
                     odom_poses.append((stamp_to_ns(msg.header.stamp), msg.pose.pose))
                     del odom_poses[:-50]
+                elif topic in (TF_TOPIC, TF_STATIC_TOPIC):
+                    for t in msg.transforms:
+                        r, v = t.transform.rotation, t.transform.translation
+                        try:
+                            tf.set_transform(t.header.frame_id.lstrip("/"),
+                                             t.child_frame_id.lstrip("/"),
+                                             stamp_to_ns(t.header.stamp), (v.x, v.y, v.z),
+                                             (r.x, r.y, r.z, r.w),
+                                             static=topic == TF_STATIC_TOPIC)
+                        except ValueError as exc:
+                            raise ToolError(f"bag {self.args.bag}: {topic}: transform "
+                                            f"{t.header.frame_id!r} → {t.child_frame_id!r}: "
+                                            f"{exc}") from None
                 elif topic == IKG:
                     if ep is not None:
                         ep.recorded = msg
@@ -335,15 +396,16 @@ class ReplayEvaluation:
                 self.scores.append(self._score(ep))
         if not self.scores:
             raise ToolError(f"bag {self.args.bag}: no complete frame (colour + depth + "
-                            "instance ids + camera_info + odom after the labels)")
+                            f"instance ids + camera_info + a {source} pose after the labels)")
         return self.scores
 
 
 def total(scores: list[EpisodeScore]) -> EpisodeScore:
     t = EpisodeScore("total")
     for s in scores:
-        for k in ("frames", "visible_instances", "ikg_nodes", "true_positives",
-                  "matched_instances", "duplicates", "wrong_category", "unassigned"):
+        for k in ("frames", "frames_without_pose", "visible_instances", "ikg_nodes",
+                  "true_positives", "matched_instances", "duplicates", "wrong_category",
+                  "unassigned"):
             setattr(t, k, getattr(t, k) + getattr(s, k))
         if s.recorded_nodes is not None:
             t.recorded_nodes = (t.recorded_nodes or 0) + s.recorded_nodes
@@ -368,12 +430,15 @@ def format_table(scores: list[EpisodeScore]) -> str:
 
 def _main(argv) -> int:
     args = _parse_args(argv)
-    scores = ReplayEvaluation(args).run()
+    replay = ReplayEvaluation(args)
+    scores = replay.run()
     print(format_table(scores), flush=True)
+    print(f"camera poses from {replay.pose_source}", flush=True)
     if args.out:
         from dgn_ros.core.atomic_io import write_json_atomic
 
         write_json_atomic(args.out, {"bag": str(args.bag), "backend": args.backend,
+                                     "pose_source": replay.pose_source,
                                      "episodes": [s.to_dict() for s in scores],
                                      "total": total(scores).to_dict()})
     return 0

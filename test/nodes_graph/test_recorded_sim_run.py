@@ -1,9 +1,11 @@
 """A simulator run of the real nodes, recorded with dgn-bag-record, replayed by dgn-replay-eval.
 
 sim_node + perception_node (ground truth) + ikg_node run as separate processes; the test drives
-the robot with DiscreteActions while dgn-bag-record records the camera topics, odometry, the
-ground truth (sim/instance_ids, sim/instance_labels, sim/episode) and the IKG snapshots. The
-replay rebuilds the IKG from the bag with the nodes' own code: it must find the visible
+the robot with DiscreteActions while dgn-bag-record records the camera topics, odometry, /tf and
+/tf_static, the ground truth (sim/instance_ids, sim/instance_labels, sim/episode) and the IKG
+snapshots. The replay rebuilds the IKG from the bag with the nodes' own code (camera poses from
+the recorded TF tree, as perception_node took them, and once more from odometry + the
+extrinsics, which must give the same graph): it must find the visible
 instances (recall) without many duplicates (precision), and reproduce the nodes the live
 ikg_node built within the position tolerance (same code, same frames: the tolerance only
 absorbs the live graph's extra frames at start and the order of fusion).
@@ -23,7 +25,7 @@ from sensing_probe import HEIGHT, HOUSES, WIDTH, episodes_file, probe, reliable 
 
 TOPICS = ["camera/camera/color/image_raw", "camera/camera/aligned_depth_to_color/image_raw",
           "camera/camera/color/camera_info", "sim/instance_ids", "sim/instance_labels",
-          "sim/episode", "odom", "dgn/ikg", "dgn/observations"]
+          "sim/episode", "odom", "tf", "tf_static", "dgn/ikg", "dgn/observations"]
 ACTIONS = ["RotateLeft", "RotateLeft", "RotateLeft", "RotateLeft", "MoveAhead", "RotateRight",
            "RotateRight"]
 
@@ -44,7 +46,7 @@ def test_recorded_sim_run_rebuilds_the_ikg(tmp_path, ros_env, procs, probe, epis
         p.wait_for(text, timeout=90)
     bag = tmp_path / "run"
     rec = procs([tool("dgn-bag-record"), "-o", bag, *[f"/{t}" for t in TOPICS]], ros_env)
-    rec.wait_for("recording 9 topic", timeout=60)
+    rec.wait_for("recording 11 topic", timeout=60)
 
     snaps = probe.listen(IkgSnapshot, "dgn/ikg", reliable())
     dones = probe.listen(UInt64, "sim/step_done", reliable())
@@ -76,7 +78,9 @@ def test_recorded_sim_run_rebuilds_the_ikg(tmp_path, ros_env, procs, probe, epis
                           "--out", str(tmp_path / "report.json")], env=ros_env,
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
-    report = json.loads((tmp_path / "report.json").read_text())["total"]
+    full = json.loads((tmp_path / "report.json").read_text())
+    assert full["pose_source"] == "tf"  # auto: the bag has /tf and /tf_static
+    report = full["total"]
     print(out.stdout)
     assert report["frames"] >= len(ACTIONS)
     assert report["visible_instances"] >= 3
@@ -84,3 +88,11 @@ def test_recorded_sim_run_rebuilds_the_ikg(tmp_path, ros_env, procs, probe, epis
     assert report["precision"] >= 0.6, out.stdout
     assert report["recorded_nodes"] >= 3
     assert report["recorded_reproduced"] >= 0.8 * report["recorded_nodes"], out.stdout
+    assert report["frames_without_pose"] == 0
+    odom = subprocess.run([tool("dgn-replay-eval"), str(bag), "--keypoints", "orb",
+                           "--pose-source", "odom", "--out", str(tmp_path / "odom.json")],
+                          env=ros_env, capture_output=True, text=True, timeout=300)
+    assert odom.returncode == 0, odom.stdout + odom.stderr
+    by_odom = json.loads((tmp_path / "odom.json").read_text())["total"]
+    assert (by_odom["ikg_nodes"], by_odom["true_positives"]) == (report["ikg_nodes"],
+                                                                 report["true_positives"])

@@ -36,6 +36,7 @@ def test_replay_eval_reports_recall_and_precision(sim_bag, tmp_path, capsys):
     table = capsys.readouterr().out
     assert "recall" in table and "replay-test/0" in table and "total" in table
     report = json.loads(out.read_text())
+    assert report["pose_source"] == "odom"  # auto: this bag has no /tf
     tot = report["total"]
     assert tot["frames"] == meta["frames"]
     # All four objects come into view during the two turns on the spot.
