@@ -76,6 +76,16 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
     assert (data[row - 2:row + 3, col - 1:col + 2] == 100).any()    # the wall
     assert data[row, int((1.0 - grid.info.origin.position.x) / res)] == 0  # free before it
 
+    # a depth frame whose stamp TF has not reached (the base driver stopped): skipped, named
+    late = ns_to_stamp(stamp_ns + 5_000_000_000)
+    pub_info.publish(camera_info_from_k(K, W, H, late, "cam"))
+    pub_depth.publish(array_to_image(depth, "32FC1", late, "cam"))
+    planner.wait_for(r"depth frame skipped: stale TF: odom → base_link at", timeout=20)
+    # and one in a frame the tree does not hold
+    pub_depth.publish(array_to_image(depth, "32FC1", ns_to_stamp(stamp_ns), "lidar"))
+    planner.wait_for(r"depth frame skipped: missing TF map → lidar: source frame 'lidar' is "
+                     r"unknown", timeout=20)
+
     client = node.create_client(PlanPath, "plan_path")
     assert client.wait_for_service(timeout_sec=20)
     req = PlanPath.Request()
