@@ -1,8 +1,8 @@
 """Per-frame cost of perception at 640x480 on this machine (Table V of the paper, our numbers).
 
 Runs the real TUM RGB-D office frames through detector, keypoints and back-projection +
-association, each alone and as the full pipeline, for both detector backends (NanoDet-m, the
-default, and yolov3-tiny) and the keypoint backends, and prints median / p95 in ms, plus the
+association, each alone and as the full pipeline, for the detector backends (NanoDet-m at 416,
+the default, and at 320; yolov3-tiny) and the keypoint backends, and prints median / p95 in ms, plus the
 ratio of each detector to yolov3-tiny and of each keypoint backend to ORB (the simple
 baselines), measured in the same process. Also counts the AI2-THOR renders in which each
 detector finds a chair, a bed, a dining table (what made NanoDet-m the default).
@@ -61,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
                                                   threads=args.threads),
         "nanodet (NanoDet-m 416)": make_detector("nanodet", score_threshold=0.3,
                                                  threads=args.threads),
+        "nanodet (NanoDet-m 320)": make_detector("nanodet", input_size=320,
+                                                 score_threshold=0.3, threads=args.threads),
     }
     det_ms = {}
     for name, det in detectors.items():
