@@ -27,6 +27,7 @@
     reliability: reliable
     depth_max_m: 20.0
     log_priors: true
+    priors_from_ekg_node: true  # the goal's EKG row from ekg_node (query_priors); sim.yaml: false
     update_ekg_at_end: true
     reset_ikg_on_goal: false    # true in launch_scripts/sim.yaml: each goal is a new house
     resume_ikg: true            # without reset: start each goal from ikg_node's IKG (ikg/get)

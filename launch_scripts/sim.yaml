@@ -47,8 +47,9 @@ nodes:
   - name: decision_node
     executable: decision_node
     parameters: ["$(find-pkg-share dgn_ros)/config/decision_node.yaml"]
+    # every episode a new house with the shipped EKG, as the in-process harness
     parameter_overrides: {wait_for_step_done: true, reliability: reliable,
-                          reset_ikg_on_goal: true}
+                          reset_ikg_on_goal: true, priors_from_ekg_node: false}
     required: true
   - name: planner_node
     executable: planner_node

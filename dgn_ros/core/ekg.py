@@ -34,7 +34,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
 import numpy as np
 
@@ -123,6 +123,29 @@ class ExternalKnowledgeGraph:
             return {c: u for c in self.categories}
         row = self.matrix[j]
         return {c: float(row[i]) for i, c in enumerate(self.categories)}
+
+    def set_row(self, target: str, priors: Mapping[str, float]) -> int:
+        """Replace the row P(· | target) with ``priors`` (normalised to sum 1; categories not
+        named get 0, names this EKG does not know are ignored). Why: a navigator takes the
+        current row of a remote EKG (ekg_node's online-updated one) for its goal. Returns how
+        many of the given categories were known; ValueError for an unknown target, a negative
+        or non-finite value, or a row with nothing left."""
+        j = self.index.get(target)
+        if j is None:
+            raise ValueError(f"EKG: unknown target category {target!r}")
+        row = np.zeros(len(self.categories))
+        known = 0
+        for category, p in priors.items():
+            p = float(p)
+            if not math.isfinite(p) or p < 0:
+                raise ValueError(f"EKG row {target}: P({category}) = {p} is not a probability")
+            i = self.index.get(category)
+            if i is not None:
+                row[i], known = p, known + 1
+        if row.sum() <= 0:
+            raise ValueError(f"EKG row {target}: no known category with a positive probability")
+        self.matrix[j] = row / row.sum()
+        return known
 
     def top(self, target: str, k: int = 5) -> list[tuple[str, float]]:
         """The k categories most likely near ``target``, best first."""

@@ -15,12 +15,16 @@ Design (decided for issue 6):
   positions in ``map``, keypoints/descriptors unflattened; robot_pose -> (x, y, yaw);
   camera_pose -> T_map_camera) and the aligned depth + camera_info with the same stamp (for
   the Navigator's occupancy grid).
-- Known design compromise: the ikg_node keeps the persistent IKG (mapping, RViz, restarts);
-  this node keeps its own working IKG inside the Navigator, so that graph results equal the
-  in-process harness. The two IKGs are built from the same observations but are not shared.
-- Its EKG comes from the EKG file (``ekg_file``, same default as dgn_agent); ekg_node's
-  ``query_priors`` is only asked for logging (``log_priors``), and ``ekg/update_from_ikg``
-  (std_srvs/Trigger) is called after each goal when that service exists (never fails a goal).
+- The ikg_node keeps the persistent IKG (mapping, RViz, restarts); during a goal this node
+  fuses the same observations into the Navigator's working IKG, so that graph results equal
+  the in-process harness, and a goal starts from ikg_node's graph (``resume_ikg``) unless
+  ``reset_ikg_on_goal`` makes every goal a new environment.
+- Its EKG comes from the EKG file (``ekg_file``, same default as dgn_agent), with the goal's
+  row P(c | goal) taken from ekg_node's ``query_priors`` at the goal's start
+  (``priors_from_ekg_node``: what the robot learned online in earlier goals steers this one;
+  off in the simulator graph, like the harness). ``ekg/update_from_ikg`` (std_srvs/Trigger)
+  is called after each goal when that service exists (never fails a goal). On a robot that
+  keeps its map the goal also starts from ikg_node's IKG (``resume_ikg``, ``ikg/get``).
 
 Goal: the goal image is described by perception_node's ``describe_goal_image`` service; when
 that service is absent (or fails) the parameter ``goal_category`` is used instead, and without
@@ -108,7 +112,12 @@ PARAMETERS = [
                   choices=("reliable", "best_effort")),
     ParameterSpec("depth_max_m", 20.0, "depth beyond this is invalid", minimum=0.1,
                   maximum=100.0),
-    ParameterSpec("log_priors", True, "ask ekg_node's query_priors for the goal (logging only)"),
+    ParameterSpec("log_priors", True, "log the goal's top priors (from ekg_node's "
+                  "query_priors when it answers)"),
+    ParameterSpec("priors_from_ekg_node", True,
+                  "navigate on ekg_node's current row P(c | goal) (query_priors at the goal's "
+                  "start: its online-updated, persisted EKG) instead of ekg_file's; false in "
+                  "launch_scripts/sim.yaml, as the harness gives every episode the shipped EKG"),
     ParameterSpec("update_ekg_at_end", True, "call ekg/update_from_ikg after each goal"),
     ParameterSpec("reset_ikg_on_goal", False,
                   "call ikg/reset when a goal starts (a new environment per goal, as in "
@@ -360,7 +369,6 @@ class DecisionNode(Node):
         feedback = NavigateToImage.Feedback(step=0, state="describing_goal")
         goal_handle.publish_feedback(feedback)
         category, keypoints, descriptors, appearance = self.describe_goal(goal)
-        self.log_priors(category)
         self.reset_ikg()
         nav = Navigator(self.dgn_cfg, ExternalKnowledgeGraph.from_dict(self.ekg_dict))
         self.navigator = nav
@@ -372,6 +380,7 @@ class DecisionNode(Node):
             descriptors if p["use_goal_keypoints"] else np.zeros((0, 0), np.float32),
             appearance if p["use_goal_appearance"] else np.zeros(0, np.float32)))
         self.get_logger().info(f"goal: {nav.goal.category}")
+        self.take_priors(nav)
         max_steps = int(goal.max_steps) or p["max_steps"]
         with self._cond:
             self._base_path = 0.0
@@ -466,16 +475,38 @@ class DecisionNode(Node):
         return (fallback, np.zeros((0, 2), np.float32), np.zeros((0, 0), np.float32),
                 np.zeros(0, np.float32))
 
-    def log_priors(self, category: str) -> None:
+    def take_priors(self, nav: Navigator) -> None:
+        """The goal's EKG row from ekg_node: logged (``log_priors``) and, with
+        ``priors_from_ekg_node``, written into the navigator's EKG copy, so that what the
+        robot learned in earlier goals (``ekg/update_from_ikg``) steers this one."""
         from dgn_interfaces.srv import QueryPriors
 
-        if not self.params["log_priors"] or not self.priors_client.service_is_ready():
+        p, goal = self.params, nav.goal.category
+        use = p["priors_from_ekg_node"] and p["use_ekg"]
+        if not (use or p["log_priors"]):
             return
-        resp = self._call(self.priors_client, QueryPriors.Request(target_category=category), 2.0)
-        if resp is not None and resp.success:
-            top = sorted(resp.priors.priors, key=lambda e: -e.probability)[:5]
-            self.get_logger().info("priors: " + ", ".join(
-                f"{e.category} {e.probability:.3f}" for e in top))
+        ready = self.priors_client.wait_for_service(timeout_sec=2.0) if use else \
+            self.priors_client.service_is_ready()
+        resp = self._call(self.priors_client, QueryPriors.Request(target_category=goal),
+                          5.0) if ready else None
+        source = f"ekg_file ({'ekg_node unavailable' if use else 'priors_from_ekg_node off'})"
+        if resp is None or not resp.success:
+            if use:
+                self.diag.problem("priors_from_ekg_node: query_priors " + (
+                    "is not available" if not ready else "gave no answer" if resp is None
+                    else f"failed: {resp.message}") + "; using ekg_file's priors")
+        elif use:
+            try:
+                known = nav.ekg.set_row(goal, {e.category: e.probability
+                                               for e in resp.priors.priors})
+                source = (f"ekg_node (revision {resp.priors.ekg_revision}, {known} of "
+                          f"{len(resp.priors.priors)} categories known here)")
+            except ValueError as exc:
+                self.diag.problem(f"priors_from_ekg_node: {exc}; using ekg_file's priors")
+        if p["log_priors"]:
+            top = nav.ekg.top(goal, 5)
+            self.get_logger().info(f"priors from {source}: " + ", ".join(
+                f"{c} {v:.3f}" for c, v in top))
 
     def reset_ikg(self) -> None:
         from std_srvs.srv import Trigger

@@ -125,3 +125,22 @@ def test_builder_cli(tmp_path, capsys):
     assert "P(. | Bed)" in capsys.readouterr().out
     assert ExternalKnowledgeGraph.load(out).source["rooms"] == 120
     assert main(["--metadata", str(tmp_path / "missing.json"), "--output", str(out)]) == 2
+
+
+def test_set_row_replaces_one_target_row(shipped_ekg):
+    ekg = ExternalKnowledgeGraph.from_dict(shipped_ekg.to_dict())
+    before = ekg.matrix.copy()
+    assert ekg.set_row("Toilet", {"Bed": 3.0, "Sofa": 1.0, "Spaceship": 5.0}) == 2
+    assert ekg.prob("Bed", "Toilet") == pytest.approx(0.75)
+    assert ekg.prob("Sofa", "Toilet") == pytest.approx(0.25)
+    assert ekg.prob("Toilet", "Toilet") == 0.0          # not named: 0
+    j = ekg.index["Toilet"]
+    others = np.delete(np.arange(len(ekg)), j)
+    assert np.array_equal(ekg.matrix[others], before[others])  # other rows untouched
+    for row, text in (({"Bed": -0.1}, "not a probability"), ({"Bed": float("nan")},
+                      "not a probability"), ({"Spaceship": 1.0}, "no known category")):
+        with pytest.raises(ValueError, match=text):
+            ekg.set_row("Toilet", row)
+    with pytest.raises(ValueError, match="unknown target category 'Spaceship'"):
+        ekg.set_row("Spaceship", {"Bed": 1.0})
+    assert ekg.prob("Bed", "Toilet") == pytest.approx(0.75)  # a refused row changes nothing

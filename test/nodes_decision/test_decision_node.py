@@ -140,6 +140,36 @@ def test_goal_starts_from_the_ikg_node_graph(procs, ros_env, client_node, tmp_pa
     assert sim.actions[0][0] == "MoveAhead"
 
 
+def test_goal_takes_its_priors_from_the_ekg_node(procs, ros_env, client_node, tmp_path):
+    """priors_from_ekg_node: the goal's EKG row is ekg_node's (what the robot learned online),
+    not ekg_file's. The two files disagree on what is found near a toilet, and the first
+    instance the robot heads for follows ekg_node's row."""
+    from dgn_ros.core.ekg import ExternalKnowledgeGraph
+
+    def ekg_file(name, near):
+        ekg = ExternalKnowledgeGraph.load()
+        ekg.set_row("Toilet", {near: 0.6, "Toilet": 0.39, ({"Bed", "Sofa"} - {near}).pop(): 0.01})
+        return ekg.save(tmp_path / name)
+
+    served, own = ekg_file("served.json", "Bed"), ekg_file("own.json", "Sofa")
+    ekg_node = procs([tool("ekg_node"), "--ros-args", "-p", f"ekg_file:={served}"], ros_env)
+    ekg_node.wait_for(r"ready", timeout=40)
+    dec = start_decision(procs, ros_env, "goal_category:=Toilet", f"ekg_file:={own}",
+                         "log_priors:=true", "resume_ikg:=false")
+    sim = FakeSim(client_node, objects=[("Bed", 1.5, 0.0), ("Sofa", -1.5, 0.0)], wall_m=4.0)
+    wait_until(sim.connected, 20, "decision node subscribed")
+    sim.publish_frame()
+    client, Action = action_client(client_node)
+    feedback = record_action_feedback(client_node, Action, "navigate_to_image")
+    handle = wait_future(client.send_goal_async(Action.Goal(goal_image=goal_image_msg(),
+                                                            max_steps=12)), 20)
+    wait_future(handle.get_result_async(), 90)
+    dec.wait_for(r"priors from ekg_node \(revision 0, \d+ of \d+ categories known here\): "
+                 r"Bed 0\.600", timeout=5)
+    first = next(f for f in feedback if f.current_subtarget_category)
+    assert first.current_subtarget_category == "Bed"
+
+
 def test_observation_array_conversion():
     from dgn_interfaces.msg import InstanceObservation, InstanceObservationArray
 
