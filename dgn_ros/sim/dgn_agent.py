@@ -53,8 +53,8 @@ def goal_detection(frame: Frame, perception) -> Detection | None:
     The rule is :func:`dgn_ros.perception.goal.choose_goal`, shared with perception_node's
     ``describe_goal_image``: the object the goal image faces (the goal image is taken facing
     the goal's centre), COCO-covered categories first - not the largest detection, which is
-    often the surface the goal stands on. None when nothing qualifies: the caller falls back
-    to the episode's category.
+    often the surface the goal stands on. None when nothing qualifies (the agent then knows
+    no goal: it is never told the episode's category).
     """
     from dgn_ros.perception.goal import GoalCandidate, choose_goal
 
