@@ -384,8 +384,8 @@ class GroundTruthSegmentationDetector:
 
 #: detector backend → default fetched model (``make models``)
 DEFAULT_MODELS = {"yolov5": "yolov3-tiny", "nanodet": "nanodet-m"}
-#: fetched NanoDet-m builds by input side (``input_size``): 416 as published, 320 (the side
-#: NanoDet-m was trained at; 0.59 of the arithmetic, for 320x240 frames)
+#: fetched NanoDet-m builds by input side (``input_size``): 416 as published, 320 (0.59 of the
+#: arithmetic, for 320x240 frames; it finds somewhat fewer objects)
 NANODET_BY_INPUT = {416: "nanodet-m", 320: "nanodet-m-320"}
 #: the default backend: NanoDet-m finds chairs, beds and tables in the AI2-THOR renders where
 #: yolov3-tiny finds almost nothing (benchmarks/bench_perception.py, test_nanodet_*)

@@ -104,8 +104,8 @@ def build_nanodet(cache: str | os.PathLike | None, input_size: int | None = None
     """NanoDet-m tfjs graph from human-models → ONNX, checked against the numpy reference.
 
     The input is ``input`` [1, 3, S, S] BGR normalised (DESIGN §6), S = 416 as the graph has it
-    or ``input_size`` (:func:`tfjs_graph.with_input_size`; NanoDet-m was trained at 320, and
-    320 costs 0.59 of 416's arithmetic); outputs are renamed by role and stride (``cls_s8``
+    or ``input_size`` (:func:`tfjs_graph.with_input_size`; 320 costs 0.59 of 416's
+    arithmetic); outputs are renamed by role and stride (``cls_s8``
     [1, N8, 80] sigmoid scores, ``box_s8`` [1, N8, 44] side-bin logits, ...), ordered by stride.
     """
     graph = nanodet_graph(cache)
