@@ -16,6 +16,9 @@ description: Perception, IKG, EKG, decision and planner nodes for a RealSense on
 arguments:
   detector: {default: nanodet, description: "perception_node detector_backend (ONNX)"}
   ikg_save_file: {default: "~/.ros/dgn/ikg.json", description: "IKG save file of ikg_node"}
+  # the EKG learned online (ekg/update_from_ikg after each goal) survives restarts; the
+  # decision node navigates on it (priors_from_ekg_node)
+  ekg_save_file: {default: "~/.ros/dgn/ekg.json", description: "EKG save file of ekg_node"}
   pose_source: {default: tf, description: "tf (the robot's TF tree) or odom (odometry + extrinsics)"}
 nodes:
   - name: perception_node
@@ -33,6 +36,7 @@ nodes:
   - name: ekg_node
     executable: ekg_node
     parameters: ["$(find-pkg-share dgn_ros)/config/ekg_node.yaml"]
+    parameter_overrides: {save_file: "$(arg ekg_save_file)"}
     respawn: true
   - name: decision_node
     executable: decision_node

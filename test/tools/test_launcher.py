@@ -99,6 +99,30 @@ def test_dry_run_prints_commands(tmp_path, ros_env):
                      r"--params-file \S+/config/ekg_node.yaml  \[respawn\]$", out.stdout, re.M)
 
 
+def test_robot_and_sim_graphs_validate(ros_env):
+    """The shipped robot and simulator graphs resolve with their defaults: every node's
+    parameter file and override is checked against its declared parameters."""
+    out = subprocess.run([tool("dgn-launch"), REPO / "launch_scripts" / "robot.yaml",
+                          "--dry-run"], env=ros_env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    lines = dict(line.split(": ", 1) for line in out.stdout.splitlines() if ": " in line)
+    assert set(lines) == {"perception_node", "ikg_node", "ekg_node", "decision_node",
+                          "planner_node"}
+    for name in ("perception_node", "decision_node", "planner_node"):
+        assert "-p pose_source:=tf" in lines[name] and lines[name].endswith("[respawn]")
+    assert "-p execute_actions:=true" in lines["planner_node"]
+    assert "-r sim/step_done:=dgn/step_done" in lines["decision_node"]
+    assert "save_file:=~/.ros/dgn/ekg.json" in lines["ekg_node"]
+    out = subprocess.run([tool("dgn-launch"), REPO / "launch_scripts" / "sim.yaml",
+                          "detector:=nanodet", "detector_input_size:=320", "--dry-run"],
+                         env=ros_env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    lines = dict(line.split(": ", 1) for line in out.stdout.splitlines() if ": " in line)
+    assert "sim_node" in lines and "[required]" in lines["sim_node"]
+    assert "-p detector_input_size:=320" in lines["perception_node"]
+    assert "-p priors_from_ekg_node:=false" in lines["decision_node"]
+
+
 BAD_GRAPHS = {
     "missing executable": ("""
         dgn_graph: 1
