@@ -20,15 +20,11 @@ def client_node(ros_env, monkeypatch):
     import threading
 
     import rclpy
-    from rclpy.context import Context
     from rclpy.executors import MultiThreadedExecutor
 
-    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY",
-                "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
-        if key in ros_env:
-            monkeypatch.setenv(key, ros_env[key])
-    ctx = Context()
-    rclpy.init(context=ctx)
+    from ros_procs import init_test_context
+
+    ctx = init_test_context(ros_env, monkeypatch)
     node = rclpy.create_node("decision_test_client", context=ctx)
     executor = MultiThreadedExecutor(num_threads=3, context=ctx)
     executor.add_node(node)

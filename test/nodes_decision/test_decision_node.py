@@ -38,17 +38,23 @@ def goal_image_msg():
     return array_to_image(np.zeros((48, 64, 3), np.uint8), "rgb8")
 
 
-def test_goal_runs_lock_step_with_feedback_and_result(procs, ros_env, client_node):
-    dec = start_decision(procs, ros_env, "goal_category:=Television")
-    sim = FakeSim(client_node, objects=[("Television", 1.5, 0.0), ("Sofa", -1.0, 1.0)])
+def run_goal(client_node, sim, max_steps: int):
+    """Send one goal once the FakeSim is connected and has sent its first frame; returns the
+    result and the feedback recorded from the action's topic."""
     wait_until(sim.connected, 20, "decision node subscribed")
     sim.publish_frame()
     client, Action = action_client(client_node)
     feedback = record_action_feedback(client_node, Action, "navigate_to_image")
-    sent = client.send_goal_async(Action.Goal(goal_image=goal_image_msg(), max_steps=40))
-    handle = wait_future(sent, 20)
+    handle = wait_future(client.send_goal_async(Action.Goal(goal_image=goal_image_msg(),
+                                                            max_steps=max_steps)), 20)
     assert handle.accepted
-    result = wait_future(handle.get_result_async(), 90).result
+    return wait_future(handle.get_result_async(), 90).result, feedback
+
+
+def test_goal_runs_lock_step_with_feedback_and_result(procs, ros_env, client_node):
+    dec = start_decision(procs, ros_env, "goal_category:=Television")
+    sim = FakeSim(client_node, objects=[("Television", 1.5, 0.0), ("Sofa", -1.0, 1.0)])
+    result, feedback = run_goal(client_node, sim, max_steps=40)
     # feedback travels on its own topic: the last one ("done") may come after the result,
     # which is why the test records the feedback topic itself
     wait_until(lambda: feedback and feedback[-1].state == "done", 10, "the final feedback")
@@ -124,13 +130,7 @@ def test_goal_starts_from_the_ikg_node_graph(procs, ros_env, client_node, tmp_pa
     ikg_node.wait_for(r"resumed IKG from .*: 1 nodes", timeout=40)
     dec = start_decision(procs, ros_env, "goal_category:=Television")
     sim = FakeSim(client_node, objects=[])  # nothing in view, ever
-    wait_until(sim.connected, 20, "decision node subscribed")
-    sim.publish_frame()
-    client, Action = action_client(client_node)
-    feedback = record_action_feedback(client_node, Action, "navigate_to_image")
-    handle = wait_future(client.send_goal_async(Action.Goal(goal_image=goal_image_msg(),
-                                                            max_steps=30)), 20)
-    result = wait_future(handle.get_result_async(), 90).result
+    result, feedback = run_goal(client_node, sim, max_steps=30)
     dec.wait_for(r"resumed the IKG of ikg_node: 1 nodes", timeout=5)
     wait_until(lambda: feedback and feedback[-1].state == "done", 10, "the final feedback")
     first = next(f for f in feedback if f.state not in ("describing_goal",))
@@ -157,13 +157,7 @@ def test_goal_takes_its_priors_from_the_ekg_node(procs, ros_env, client_node, tm
     dec = start_decision(procs, ros_env, "goal_category:=Toilet", f"ekg_file:={own}",
                          "log_priors:=true", "resume_ikg:=false")
     sim = FakeSim(client_node, objects=[("Bed", 1.5, 0.0), ("Sofa", -1.5, 0.0)], wall_m=4.0)
-    wait_until(sim.connected, 20, "decision node subscribed")
-    sim.publish_frame()
-    client, Action = action_client(client_node)
-    feedback = record_action_feedback(client_node, Action, "navigate_to_image")
-    handle = wait_future(client.send_goal_async(Action.Goal(goal_image=goal_image_msg(),
-                                                            max_steps=12)), 20)
-    wait_future(handle.get_result_async(), 90)
+    _, feedback = run_goal(client_node, sim, max_steps=12)
     dec.wait_for(r"priors from ekg_node \(revision 0, \d+ of \d+ categories known here\): "
                  r"Bed 0\.600", timeout=5)
     first = next(f for f in feedback if f.current_subtarget_category)

@@ -98,14 +98,10 @@ class Probe:
 def probe(ros_env, monkeypatch):
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.context import Context
 
-    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION",
-                "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
-        if key in ros_env:
-            monkeypatch.setenv(key, ros_env[key])
-    ctx = Context()
-    rclpy.init(context=ctx)
+    from ros_procs import init_test_context
+
+    ctx = init_test_context(ros_env, monkeypatch)
     node = rclpy.create_node("sensing_probe", context=ctx)
     p = Probe(node)
     p.listen(DiagnosticArray, "/diagnostics")

@@ -54,6 +54,27 @@ def ros_env():
                 "test graph")
 
 
+#: what a test process adopts from ``ros_env`` to join the test graph
+TEST_PROCESS_KEYS = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY",
+                     "RMW_IMPLEMENTATION", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                     "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def init_test_context(ros_env: dict, monkeypatch):
+    """A fresh rclpy context of this test process in the test graph's ROS environment (its
+    private domain, loopback discovery, DDS profile; set with ``monkeypatch`` for the test's
+    duration). The caller shuts it down with ``rclpy.shutdown(context=ctx)``."""
+    import rclpy
+    from rclpy.context import Context
+
+    for key in TEST_PROCESS_KEYS:
+        if key in ros_env:
+            monkeypatch.setenv(key, ros_env[key])
+    ctx = Context()
+    rclpy.init(context=ctx)
+    return ctx
+
+
 class Proc:
     """A child process whose combined output is collected line by line in a thread."""
 

@@ -30,17 +30,12 @@ class _SlowAfterSend:
 def graph(ros_env, monkeypatch):
     import rclpy
     from rclpy.action import ActionServer
-    from rclpy.context import Context
     from rclpy.executors import MultiThreadedExecutor
 
     from dgn_interfaces.action import NavigateToImage
+    from ros_procs import init_test_context
 
-    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
-        if key in ros_env:
-            monkeypatch.setenv(key, ros_env[key])
-    ctx = Context()
-    rclpy.init(context=ctx)
+    ctx = init_test_context(ros_env, monkeypatch)
     server_node = rclpy.create_node("race_server", context=ctx)
     client_node = rclpy.create_node("race_client", context=ctx)
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from ros_procs import record_action_feedback, tool
+from ros_procs import init_test_context, record_action_feedback, tool
 
 HERE = Path(__file__).parent
 
@@ -20,14 +20,8 @@ HERE = Path(__file__).parent
 @pytest.fixture
 def client_node(ros_env, monkeypatch):
     import rclpy
-    from rclpy.context import Context
 
-    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
-        if key in ros_env:
-            monkeypatch.setenv(key, ros_env[key])
-    ctx = Context()
-    rclpy.init(context=ctx)
+    ctx = init_test_context(ros_env, monkeypatch)
     node = rclpy.create_node("interface_client", context=ctx)
     yield node
     node.destroy_node()
