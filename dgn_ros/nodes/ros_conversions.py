@@ -155,17 +155,12 @@ def pose_to_msg(T: np.ndarray):
     """geometry_msgs/Pose from a 4x4 transform (the inverse of :func:`pose_matrix`)."""
     from geometry_msgs.msg import Pose
 
-    R = T[:3, :3]
-    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0,
-                      R[2, 1] - R[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0,
-                      R[0, 2] - R[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0,
-                      R[1, 0] - R[0, 1])
+    from dgn_ros.core.transform_buffer import matrix_to_quaternion
+
     pose = Pose()
     pose.position.x, pose.position.y, pose.position.z = (float(v) for v in T[:3, 3])
-    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = x, y, z, w
+    (pose.orientation.x, pose.orientation.y, pose.orientation.z,
+     pose.orientation.w) = (float(v) for v in matrix_to_quaternion(T[:3, :3]))
     return pose
 
 

@@ -121,18 +121,12 @@ def backproject(u: float, v: float, z: float, intr: CameraIntrinsics) -> np.ndar
 
 
 def pose_matrix(position: Sequence[float], quaternion_xyzw: Sequence[float]) -> np.ndarray:
-    """4×4 homogeneous transform from a translation and a unit quaternion (x, y, z, w)."""
-    x, y, z, w = (float(q) for q in quaternion_xyzw)
-    n = np.sqrt(x * x + y * y + z * z + w * w)
-    if n < 1e-9:
-        raise ValueError("quaternion has zero length")
-    x, y, z, w = x / n, y / n, z / n, w / n
-    t = np.eye(4)
-    t[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
-    t[:3, 3] = np.asarray(position, np.float64)
-    return t
+    """4×4 homogeneous transform from a translation and a quaternion (x, y, z, w), normalised
+    (:func:`dgn_ros.core.transform_buffer.transform_matrix`; ValueError for a zero-length
+    quaternion or a non-finite value)."""
+    from dgn_ros.core.transform_buffer import transform_matrix
+
+    return transform_matrix(position, quaternion_xyzw)
 
 
 def camera_pose_in_map(x: float, y: float, yaw: float, height: float = 0.0,
