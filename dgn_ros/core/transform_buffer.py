@@ -9,7 +9,8 @@ Semantics follow tf2: every frame has one parent; ``lookup(target, source, t)`` 
 transform that maps points in ``source`` to ``target`` (``T_target_source``); dynamic edges
 are interpolated linearly (translation) and by slerp (rotation) between the two samples around
 ``t``; static edges hold at every time; ``t`` None asks for the latest time at which the whole
-chain is known. One addition for sensor pipelines: a ``tolerance_ns`` lets a stamp fall just
+chain is known; a leading "/" of a frame id is dropped, as tf2 does ("/map" is "map"). One
+addition for sensor pipelines: a ``tolerance_ns`` lets a stamp fall just
 outside an edge's history (an image stamped a few ms after the last odometry sample), in which
 case the nearest sample is held; beyond it the lookup fails with an :class:`ExtrapolationError`
 that says how old the newest transform is.
@@ -85,6 +86,10 @@ def slerp(q0: np.ndarray, q1: np.ndarray, u: float) -> np.ndarray:
     theta = math.acos(min(1.0, dot))
     s = math.sin(theta)
     return (math.sin((1 - u) * theta) * q0 + math.sin(u * theta) * q1) / s
+
+
+def _frame_id(name: str) -> str:
+    return name[1:] if name.startswith("/") else name
 
 
 def transform_matrix(translation, rotation_xyzw) -> np.ndarray:
@@ -166,6 +171,7 @@ class TransformBuffer:
         Raises ValueError for an empty or self-referencing frame id or a non-finite value, so
         that one bad message cannot poison later lookups.
         """
+        parent, child = _frame_id(parent), _frame_id(child)
         if not parent or not child:
             raise ValueError(f"transform with an empty frame id (parent {parent!r}, "
                              f"child {child!r})")
@@ -215,6 +221,7 @@ class TransformBuffer:
     def latest_common_stamp(self, target: str, source: str) -> int | None:
         """The newest stamp at which every dynamic edge between the frames is known (the
         oldest of their newest samples); None when the chain is all static."""
+        target, source = _frame_id(target), _frame_id(source)
         if target == source:
             return None
         a, b = self._path(target, source)
@@ -224,6 +231,7 @@ class TransformBuffer:
     def lookup(self, target: str, source: str, stamp_ns: int | None = None,
                tolerance_ns: int = 0) -> np.ndarray:
         """``T_target_source`` (4x4) at ``stamp_ns`` (None: the latest common time)."""
+        target, source = _frame_id(target), _frame_id(source)
         if target == source:
             if target not in self.frames:
                 raise FrameNotFoundError(f"frame {target!r} is unknown")

@@ -102,7 +102,7 @@ class RobotPoses:
         if not frame:
             raise FrameError("missing TF: the image has no frame_id and camera_frame is "
                              "not set, so the camera's TF frame is unknown")
-        return frame[1:] if frame.startswith("/") else frame
+        return frame
 
     def has_pose_after(self, stamp_ns: int, image_frame: str = "") -> bool:
         """True once a pose at or after ``stamp_ns`` has arrived (nothing to wait for)."""
@@ -154,8 +154,8 @@ class RobotPoses:
             raise FrameError("missing pose: no odometry received yet on "
                              f"{self.node.resolve_topic_name('odom')}")
         s, T = min(self.odom, key=lambda item: abs(item[0] - stamp_ns))
-        age = abs(s - stamp_ns) / 1e9
-        if age * 1e9 > self.max_age_ns:
-            raise FrameError(f"stale pose: nearest odometry is {age:.3f} s from the frame "
+        if abs(s - stamp_ns) > self.max_age_ns:
+            raise FrameError(f"stale pose: nearest odometry is {abs(s - stamp_ns) / 1e9:.3f} s "
+                             "from the frame "
                              f"(max_pose_age_s {self.params['max_pose_age_s']:g})")
         return T

@@ -26,10 +26,6 @@ TF_STATIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def _frame(name: str) -> str:
-    return name[1:] if name.startswith("/") else name  # tf2 strips a leading slash
-
-
 def transform_stamped(parent: str, child: str, stamp, T: np.ndarray):
     """geometry_msgs/TransformStamped of the 4x4 ``T_parent_child``."""
     from geometry_msgs.msg import TransformStamped
@@ -43,6 +39,23 @@ def transform_stamped(parent: str, child: str, stamp, T: np.ndarray):
     (msg.transform.rotation.x, msg.transform.rotation.y, msg.transform.rotation.z,
      msg.transform.rotation.w) = (float(v) for v in q)
     return msg
+
+
+def store_transforms(buffer: TransformBuffer, msg, static: bool) -> list[str]:
+    """Put every transform of a tf2_msgs/TFMessage into ``buffer``; returns one line per
+    transform that was refused (empty frame id, non-finite value, a loop in the tree)."""
+    refused = []
+    for tf in msg.transforms:
+        r, t = tf.transform.rotation, tf.transform.translation
+        try:
+            buffer.set_transform(tf.header.frame_id, tf.child_frame_id,
+                                 stamp_to_ns(tf.header.stamp), (t.x, t.y, t.z),
+                                 (r.x, r.y, r.z, r.w), static=static)
+        except ValueError as exc:
+            topic = TF_STATIC_TOPIC if static else TF_TOPIC
+            refused.append(f"{topic}: transform {tf.header.frame_id!r} → "
+                           f"{tf.child_frame_id!r} ignored: {exc}")
+    return refused
 
 
 class TransformListener:
@@ -63,26 +76,16 @@ class TransformListener:
                                  TF_STATIC_QOS)
 
     def _store(self, msg, static: bool) -> None:
-        for tf in msg.transforms:
-            r, t = tf.transform.rotation, tf.transform.translation
-            try:
-                if self.lock is not None:
-                    with self.lock:
-                        self._set(tf, t, r, static)
-                else:
-                    self._set(tf, t, r, static)
-            except ValueError as exc:
-                if self.on_error is not None:
-                    topic = TF_STATIC_TOPIC if static else TF_TOPIC
-                    self.on_error(f"{topic}: transform {tf.header.frame_id!r} → "
-                                  f"{tf.child_frame_id!r} ignored: {exc}")
+        if self.lock is not None:
+            with self.lock:
+                refused = store_transforms(self.buffer, msg, static)
+        else:
+            refused = store_transforms(self.buffer, msg, static)
+        if self.on_error is not None:
+            for text in refused:
+                self.on_error(text)
         if self.on_update is not None:
             self.on_update()
-
-    def _set(self, tf, t, r, static: bool) -> None:
-        self.buffer.set_transform(_frame(tf.header.frame_id), _frame(tf.child_frame_id),
-                                  stamp_to_ns(tf.header.stamp), (t.x, t.y, t.z),
-                                  (r.x, r.y, r.z, r.w), static=static)
 
 
 class StaticTransformPublisher:

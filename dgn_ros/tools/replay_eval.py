@@ -199,7 +199,7 @@ class ReplayEvaluation:
 
         st, tol = frame["stamp"], int(self.args.max_pose_age_s * 1e9)
         if tf is not None:
-            camera = frame["color"].header.frame_id.lstrip("/")
+            camera = frame["color"].header.frame_id
             try:
                 return (tf.lookup(self.args.map_frame, self.args.base_frame, st, tol),
                         tf.lookup(self.args.map_frame, camera, st, tol))
@@ -290,6 +290,7 @@ class ReplayEvaluation:
         from rclpy.serialization import deserialize_message
 
         from dgn_ros.nodes.ros_conversions import image_to_array, stamp_to_ns
+        from dgn_ros.nodes.tf_io import store_transforms
         from dgn_ros.tools.bag_io import BagReader
 
         ns = "/" + self.args.namespace.strip("/") if self.args.namespace.strip("/") else ""
@@ -366,18 +367,9 @@ class ReplayEvaluation:
                     odom_poses.append((stamp_to_ns(msg.header.stamp), msg.pose.pose))
                     del odom_poses[:-50]
                 elif topic in (TF_TOPIC, TF_STATIC_TOPIC):
-                    for t in msg.transforms:
-                        r, v = t.transform.rotation, t.transform.translation
-                        try:
-                            tf.set_transform(t.header.frame_id.lstrip("/"),
-                                             t.child_frame_id.lstrip("/"),
-                                             stamp_to_ns(t.header.stamp), (v.x, v.y, v.z),
-                                             (r.x, r.y, r.z, r.w),
-                                             static=topic == TF_STATIC_TOPIC)
-                        except ValueError as exc:
-                            raise ToolError(f"bag {self.args.bag}: {topic}: transform "
-                                            f"{t.header.frame_id!r} → {t.child_frame_id!r}: "
-                                            f"{exc}") from None
+                    refused = store_transforms(tf, msg, static=topic == TF_STATIC_TOPIC)
+                    if refused:
+                        raise ToolError(f"bag {self.args.bag}: {refused[0]}")
                 elif topic == IKG:
                     if ep is not None:
                         ep.recorded = msg

@@ -144,3 +144,12 @@ def test_slerp_of_yaws_turns_by_the_fraction(a, b, u):
     d = math.atan2(math.sin(b - a), math.cos(b - a))  # the short way round
     yaw = 2 * math.atan2(q[2], q[3])
     assert math.cos(yaw - (a + u * d)) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_a_leading_slash_names_the_same_frame():
+    buf = TransformBuffer()
+    robot_tree(buf)
+    buf.set_transform("/base_link", "/laser", 0, (0.5, 0.0, 0.2), yaw_q(0.0), static=True)
+    assert "laser" in buf.frames and "/laser" not in buf.frames
+    assert buf.lookup("/map", "laser", 2 * S) == pytest.approx(buf.lookup("map", "/laser", 2 * S))
+    assert buf.latest_common_stamp("/map", "/camera") == 2 * S
