@@ -32,5 +32,6 @@ def client_node(ros_env, monkeypatch):
     thread.start()
     yield node
     executor.shutdown(timeout_sec=2.0)
+    thread.join(5.0)  # never destroy the node under a spin that is still running
     node.destroy_node()
     rclpy.shutdown(context=ctx)
