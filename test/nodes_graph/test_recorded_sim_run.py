@@ -51,9 +51,12 @@ def test_recorded_sim_run_rebuilds_the_ikg(tmp_path, ros_env, procs, probe, epis
     snaps = probe.listen(IkgSnapshot, "dgn/ikg", reliable())
     dones = probe.listen(UInt64, "sim/step_done", reliable())
     actions = probe.node.create_publisher(DiscreteAction, "dgn/action", reliable())
+    # every consumer discovered, TF included (perception + recorder): a frame whose transform
+    # went out before perception's /tf reader was matched is skipped as "missing TF"
     probe.spin_until(lambda: probe.node.count_subscribers(
         "camera/camera/color/image_raw") >= 2 and probe.node.count_subscribers(
-        "dgn/observations") >= 1, 30, "the graph connected")
+        "dgn/observations") >= 1 and probe.node.count_subscribers("/tf") >= 2 and
+        probe.node.count_subscribers("/tf_static") >= 2, 30, "the graph connected")
     res = probe.call(LoadEpisode, "sim/load_episode",
                      LoadEpisode.Request(episodes_file=str(episodes_file), episode_index=0))
     assert res.success, res.message
