@@ -20,3 +20,5 @@
     map_frame: map                  # /tf_static: map -> odom (identity: the sim pose is truth)
     camera_link_frame: camera_link  # /tf_static: base -> camera_link -> camera_frame
     publish_tf: true                # /tf odom -> base with every frame
+    match_wait_s: 5.0               # before an episode's first frame: wait for DDS matches
+    match_settle_s: 0.5             # ... and for them to hold this long (see nodes/discovery.py)

@@ -41,6 +41,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from dgn_ros.nodes.diagnostics import NodeDiagnostics
+from dgn_ros.nodes.discovery import ReaderMatchMonitor
 from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
 from dgn_ros.nodes.ros_conversions import (array_to_image, base_to_optical, camera_info_from_k,
                                            ns_to_stamp, quaternion_from_yaw, sensor_qos)
@@ -83,6 +84,14 @@ PARAMETERS = [
                   "and camera_frame in the published TF tree"),
     ParameterSpec("publish_tf", True, "publish /tf (odom -> base) and /tf_static (map -> "
                   "odom, base -> camera)"),
+    ParameterSpec("match_wait_s", 5.0, "before an episode's first frame, wait up to this long "
+                  "until the camera and /tf publishers are matched with every subscriber "
+                  "discovery knows of (a frame sent into an unfinished match is lost, and in "
+                  "lock-step nothing is sent again); 0: do not wait", minimum=0.0,
+                  maximum=120.0),
+    ParameterSpec("match_settle_s", 0.5, "how long those matches must have held (the "
+                  "subscribers' side of a match cannot be seen from here)", minimum=0.0,
+                  maximum=10.0),
 ]
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -151,6 +160,10 @@ class SimNode(Node):
             self.tf_pub = TransformPublisher(self)
             self.tf_static = StaticTransformPublisher(self)
             self.tf_static.send(self.static_transforms())
+        frame_pubs = [self.pub_color, self.pub_depth, self.pub_info]
+        frame_pubs += [self.pub_ids] if p["publish_segmentation"] else []
+        frame_pubs += [self.tf_pub.publisher] if self.tf_pub is not None else []
+        self.frame_matches = ReaderMatchMonitor(self, frame_pubs, minimum=0)
 
         if p["episodes_file"]:
             self.load_episode(p["episodes_file"], p["episode_index"])
@@ -234,6 +247,13 @@ class SimNode(Node):
         self.goal_stamp = ns_to_stamp(self.clock_ns)
         self.pub_goal_ids.publish(array_to_image(goal.instance_ids, "32SC1", self.goal_stamp,
                                                  self.params["camera_frame"]))
+        if self.params["match_wait_s"] > 0:
+            lacking = self.frame_matches.wait(self.params["match_wait_s"],
+                                              self.params["match_settle_s"])
+            if lacking:
+                self.diag.problem(f"first frame of episode {episode.episode_id} sent after "
+                                  f"match_wait_s {self.params['match_wait_s']} s with "
+                                  f"discovery unfinished: {'; '.join(lacking)}")
         self.publish_frame()
         self.diag.set("episode", episode.episode_id)
         self.get_logger().info(f"episode {episode.episode_id} loaded: house "

@@ -95,13 +95,13 @@ class StaticTransformPublisher:
         from tf2_msgs.msg import TFMessage
 
         self._msg_type = TFMessage
-        self._pub = node.create_publisher(TFMessage, TF_STATIC_TOPIC, TF_STATIC_QOS)
+        self.publisher = node.create_publisher(TFMessage, TF_STATIC_TOPIC, TF_STATIC_QOS)
         self._by_child: dict[str, object] = {}
 
     def send(self, transforms) -> None:
         for tf in transforms:
             self._by_child[tf.child_frame_id] = tf
-        self._pub.publish(self._msg_type(transforms=list(self._by_child.values())))
+        self.publisher.publish(self._msg_type(transforms=list(self._by_child.values())))
 
 
 class TransformPublisher:
@@ -111,7 +111,7 @@ class TransformPublisher:
         from tf2_msgs.msg import TFMessage
 
         self._msg_type = TFMessage
-        self._pub = node.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
+        self.publisher = node.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
 
     def send(self, transforms) -> None:
-        self._pub.publish(self._msg_type(transforms=list(transforms)))
+        self.publisher.publish(self._msg_type(transforms=list(transforms)))

@@ -166,10 +166,13 @@ def _navigate(args, ep, outcome, episodes_file, env, graph, out: Path) -> int:
               180, "the graph starting")
         if not alive():
             raise ToolError(f"the graph stopped while starting (exit {graph.returncode})")
-        # every frame consumer is connected: the simulator sends one frame per action
+        # every frame consumer is discovered (perception, planner and decision read /tf): the
+        # simulator sends one frame per action, and before the first one waits until its
+        # publishers have matched every subscriber it knows of (sim_node match_wait_s)
         _wait(lambda: node.count_subscribers("camera/camera/color/image_raw") >= 1 and
               node.count_subscribers("camera/camera/aligned_depth_to_color/image_raw") >= 2 and
               node.count_subscribers("dgn/observations") >= 2 and
+              node.count_subscribers("/tf") >= 3 and
               node.count_subscribers("dgn/action") >= 1, 120, "the graph connecting")
         resp = _result_of(load.call_async(LoadEpisode.Request(
             episodes_file=str(episodes_file.resolve()), episode_index=0)), 120, "sim/load_episode")

@@ -31,6 +31,14 @@ def wait_until(cond, timeout: float = 30.0, what: str = "condition"):
         time.sleep(0.02)
 
 
+def wait_matched(node, *publishers, timeout: float = 20.0) -> None:
+    """Each publisher matched with its subscribers and settled, for a node spun elsewhere
+    (a message sent into a half-finished match is lost: dgn_ros.nodes.discovery)."""
+    from dgn_ros.nodes.discovery import ReaderMatchMonitor
+
+    lacking = ReaderMatchMonitor(node, publishers, minimum=1).wait(timeout, settle_s=0.5)
+    assert not lacking, f"not matched within {timeout} s: {'; '.join(lacking)}"
+
 
 
 def camera_matrix(pose) -> np.ndarray:
@@ -71,10 +79,10 @@ class FakeSim:
         node.create_subscription(DiscreteAction, "dgn/action", self.on_action, rel)
         self._UInt64 = UInt64
 
-    def connected(self) -> bool:
-        return (self.pub_obs.get_subscription_count() > 0 and
-                self.pub_depth.get_subscription_count() > 0 and
-                self.pub_done.get_subscription_count() > 0)
+    def wait_connected(self, timeout: float = 20.0) -> None:
+        """The decision node is subscribed to the frames and step_done (and settled)."""
+        wait_matched(self.node, self.pub_obs, self.pub_depth, self.pub_info, self.pub_odom,
+                     self.pub_done, timeout=timeout)
 
     def publish_frame(self) -> None:
         from dgn_interfaces.msg import InstanceObservation, InstanceObservationArray

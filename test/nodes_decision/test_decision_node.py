@@ -41,7 +41,7 @@ def goal_image_msg():
 def run_goal(client_node, sim, max_steps: int):
     """Send one goal once the FakeSim is connected and has sent its first frame; returns the
     result and the feedback recorded from the action's topic."""
-    wait_until(sim.connected, 20, "decision node subscribed")
+    sim.wait_connected()
     sim.publish_frame()
     client, Action = action_client(client_node)
     feedback = record_action_feedback(client_node, Action, "navigate_to_image")
@@ -80,7 +80,7 @@ def test_goal_runs_lock_step_with_feedback_and_result(procs, ros_env, client_nod
 def test_cancel_and_budget(procs, ros_env, client_node):
     start_decision(procs, ros_env, "goal_category:=Toilet")
     sim = FakeSim(client_node, objects=[("Sofa", -1.0, 1.0)], wall_m=4.0)
-    wait_until(sim.connected, 20, "decision node subscribed")
+    sim.wait_connected()
     sim.publish_frame()
     client, Action = action_client(client_node)
     feedback = []

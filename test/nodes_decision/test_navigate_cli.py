@@ -44,7 +44,7 @@ def test_navigate_prints_feedback_and_result(procs, ros_env, client_node, tmp_pa
                  "-p", "pose_source:=odom"], ros_env)
     dec.wait_for(r"decision node ready", timeout=40)
     sim = FakeSim(client_node, objects=[("Television", 1.5, 0.0)])
-    wait_until(sim.connected, 20, "decision node subscribed")
+    sim.wait_connected()
     sim.publish_frame()
     img = tmp_path / "g.png"
     cv2.imwrite(str(img), np.zeros((48, 64, 3), np.uint8))

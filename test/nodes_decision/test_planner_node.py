@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from graph_helpers import K, H, W, wait_future, wait_until
+from graph_helpers import K, H, W, wait_future, wait_matched, wait_until
 from ros_procs import tool
 
 
@@ -47,8 +47,7 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
         depth=1, reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL))
     node.create_subscription(Twist, "cmd_vel", cmds.append, 10)
-    wait_until(lambda: pub_depth.get_subscription_count() and tf._pub.get_subscription_count()
-               and pub_info.get_subscription_count(), 20, "planner subscribed")
+    wait_matched(node, pub_depth, tf.publisher, pub_info)
 
     # a wall 2 m ahead, 1.4 m wide (x right in the optical frame: columns), floor to 1.2 m
     u = np.arange(W)
@@ -112,7 +111,7 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
         ps = PoseStamped()
         ps.pose.position.x = x
         path.poses.append(ps)
-    wait_until(lambda: pub_path.get_subscription_count(), 20, "planner on dgn/path")
+    wait_matched(node, pub_path)
     pub_path.publish(path)
     wait_until(lambda: len(cmds) >= 3, 20, "cmd_vel")
     assert all(0.0 < c.linear.x <= 0.3 + 1e-9 for c in cmds[:3])
@@ -131,7 +130,7 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
     done = []
     node.create_subscription(UInt64, "dgn/step_done", lambda m: done.append(m.data), rel)
     pub_action = node.create_publisher(DiscreteAction, "dgn/action", rel)
-    wait_until(lambda: pub_action.get_subscription_count(), 20, "planner on dgn/action")
+    wait_matched(node, pub_action)
     n = len(cmds)
     pub_action.publish(DiscreteAction(action="RotateLeft", sequence=7))
     wait_until(lambda: len(cmds) >= n + 3, 20, "cmd_vel for the action")

@@ -51,12 +51,22 @@ class Peer(Node):
     def _on_snapshot(self, msg):
         self.snapshot = msg
 
-    def spin_until(self, cond, what: str):
-        deadline = time.monotonic() + TIMEOUT_S
+    def spin_until(self, cond, what: str, timeout_s: float = TIMEOUT_S):
+        deadline = time.monotonic() + timeout_s
         while not cond():
             if time.monotonic() > deadline:
                 raise SystemExit(f"graph_peer: timed out waiting for {what}")
             rclpy.spin_once(self, timeout_sec=0.1)
+
+    def wait_matched(self, *publishers) -> None:
+        """Matched with the ikg_node and settled: a message sent into a half-finished match
+        is lost (dgn_ros.nodes.discovery)."""
+        from dgn_ros.nodes.discovery import ReaderMatchMonitor
+
+        lacking = ReaderMatchMonitor(self, publishers, minimum=1).wait(
+            TIMEOUT_S, settle_s=0.5, spin=lambda: rclpy.spin_once(self, timeout_sec=0.02))
+        if lacking:
+            raise SystemExit(f"graph_peer: timed out waiting for {'; '.join(lacking)}")
 
 
 def publish(peer: Peer, frames_file: str) -> dict:
@@ -64,8 +74,8 @@ def publish(peer: Peer, frames_file: str) -> dict:
 
     frames = json.loads(open(frames_file).read())
     pub = peer.create_publisher(InstanceObservationArray, "dgn/observations", 10)
-    peer.spin_until(lambda: pub.get_subscription_count() > 0 and peer.snapshot is not None,
-                    "the ikg_node (subscription + first snapshot)")
+    peer.spin_until(lambda: peer.snapshot is not None, "the ikg_node's first snapshot")
+    peer.wait_matched(pub)
     for k, frame in enumerate(frames):
         before = int(peer.snapshot.revision)
         msg = InstanceObservationArray()
@@ -75,7 +85,7 @@ def publish(peer: Peer, frames_file: str) -> dict:
         msg.robot_pose.orientation.w = 1.0
         msg.camera_pose.orientation.w = 1.0
         if isinstance(frame, dict):          # {"observations": [...], "depth_m": wall depth}
-            publish_depth(peer, msg, float(frame["depth_m"]), k + 1)
+            publish_depth(peer, msg, float(frame["depth_m"]))
             frame = frame["observations"]
         for ob in frame:
             m = InstanceObservation(category=ob["category"], score=1.0,
@@ -89,27 +99,41 @@ def publish(peer: Peer, frames_file: str) -> dict:
     return snapshot_dict(peer.snapshot)
 
 
-def diagnostics_value(peer: Peer, node: str, key: str, minimum: float) -> str:
-    """Wait until the node's /diagnostics status reports ``key`` >= minimum."""
+def diagnostics_value(peer: Peer, node: str, key: str | None, minimum: float = 0.0,
+                      timeout_s: float = TIMEOUT_S) -> dict:
+    """Wait until the node's /diagnostics status reports ``key`` >= minimum (key None: any
+    status of the node; a counter is absent until it first counts)."""
     from diagnostic_msgs.msg import DiagnosticArray
 
     seen: dict = {}
+    got = []
 
     def on_diag(msg):
         for st in msg.status:
             if st.hardware_id == node:
+                got.append(True)
                 seen.update({kv.key: kv.value for kv in st.values})
 
+    def ready():
+        return bool(got) if key is None else float(seen.get(key, "-1")) >= minimum
+
     sub = peer.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
-    peer.spin_until(lambda: float(seen.get(key, "-1")) >= minimum,
-                    f"{node} diagnostics {key} >= {minimum}")
-    peer.destroy_subscription(sub)
+    try:
+        peer.spin_until(ready, f"{node} diagnostics" +
+                        ("" if key is None else f" {key} >= {minimum}"), timeout_s)
+    finally:
+        peer.destroy_subscription(sub)
     return seen
 
 
-def publish_depth(peer: Peer, msg, depth_m: float, count: int) -> None:
+def publish_depth(peer: Peer, msg, depth_m: float, attempts: int = 3) -> None:
     """A camera at 0.9 m looking along map x (base_to_optical) seeing a flat wall at depth_m:
-    camera_info + 32FC1 depth with the observation array's stamp, camera_pose filled."""
+    camera_info + 32FC1 depth with the observation array's stamp, camera_pose filled.
+
+    Sent again (same stamp: the node keeps one depth frame per stamp) until ikg_node's
+    diagnostics count one more depth frame and camera_info than before: the subscriptions
+    are best effort.
+    """
     import numpy as np
     from sensor_msgs.msg import CameraInfo, Image
 
@@ -120,20 +144,23 @@ def publish_depth(peer: Peer, msg, depth_m: float, count: int) -> None:
         peer.depth_pub = peer.create_publisher(
             Image, "camera/camera/aligned_depth_to_color/image_raw", 10)
         peer.info_pub = peer.create_publisher(CameraInfo, "camera/camera/color/camera_info", 10)
-        peer.spin_until(lambda: peer.depth_pub.get_subscription_count() > 0
-                        and peer.info_pub.get_subscription_count() > 0,
-                        "depth and camera_info subscribers")
+        peer.wait_matched(peer.depth_pub, peer.info_pub)
+    before = diagnostics_value(peer, "ikg_node", None)
+    want = {k: float(before.get(k, "0")) + 1 for k in ("depth_frames", "camera_info")}
     msg.camera_pose = pose_to_msg(base_to_optical(0.9))
     k = np.array([[128.0, 0, 127.5], [0, 128.0, 95.5], [0, 0, 1]])   # 90 deg, dense enough
-    peer.info_pub.publish(camera_info_from_k(k, 256, 192, msg.header.stamp))
-    peer.depth_pub.publish(array_to_image(np.full((192, 256), depth_m, np.float32), "32FC1",
-                                          msg.header.stamp))
-    # it holds this depth frame and the intrinsics now
-    seen = diagnostics_value(peer, "ikg_node", "depth_frames", count)
-    if float(seen.get("camera_info", "0")) < count:
-        diagnostics_value(peer, "ikg_node", "camera_info", count)
-
-
+    for attempt in range(attempts):
+        peer.info_pub.publish(camera_info_from_k(k, 256, 192, msg.header.stamp))
+        peer.depth_pub.publish(array_to_image(np.full((192, 256), depth_m, np.float32),
+                                              "32FC1", msg.header.stamp))
+        try:    # it holds this depth frame and the intrinsics now
+            for key, minimum in want.items():
+                diagnostics_value(peer, "ikg_node", key, minimum,
+                                  TIMEOUT_S if attempt == attempts - 1 else 5.0)
+            return
+        except SystemExit:
+            if attempt == attempts - 1:
+                raise
 
 
 def markers(peer: Peer) -> dict:

@@ -80,9 +80,14 @@ class Probe:
         self.spin_until(future.done, timeout, f"response of {name}")
         return future.result()
 
-    def wait_subscribed(self, publisher, timeout: float = 20.0) -> None:
-        self.spin_until(lambda: publisher.get_subscription_count() > 0, timeout,
-                        f"a subscriber on {publisher.topic_name}")
+    def wait_subscribed(self, *publishers, timeout: float = 20.0) -> None:
+        """Each publisher matched with its subscribers, and settled (see discovery.py: a
+        message sent into a half-finished match is lost)."""
+        from dgn_ros.nodes.discovery import ReaderMatchMonitor
+
+        lacking = ReaderMatchMonitor(self.node, publishers, minimum=1).wait(
+            timeout, settle_s=0.5, spin=lambda: self.executor.spin_once(timeout_sec=0.02))
+        assert not lacking, f"timed out after {timeout} s waiting for {'; '.join(lacking)}"
 
     def diagnostics_warn(self, node_name: str, text: str):
         """The first /diagnostics WARN status of ``node_name`` whose message contains text."""

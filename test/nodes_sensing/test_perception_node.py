@@ -165,9 +165,8 @@ class FrameFeeder:
         else:
             self.tf = TransformPublisher(node)
             self.tf_static = StaticTransformPublisher(node)
-            pubs += [self.tf._pub, self.tf_static._pub]
-        for pub in pubs:
-            probe.wait_subscribed(pub)
+            pubs += [self.tf.publisher, self.tf_static.publisher]
+        probe.wait_subscribed(*pubs)
         self.labels.publish(String(data=json.dumps({"5": "Chair"})))
         self.stamp_s = 0
 
