@@ -59,14 +59,21 @@ class BagPlayer:
         self.stopped = False
         self._bag_offset_ns = 0  # added to bag time in /clock across loops
 
-    def wait_for_subscribers(self, count: int, timeout: float, spin: Callable[[], None]) -> list:
-        """Wait until each topic has ``count`` subscribers; returns topics that still lack them."""
+    def wait_for_subscribers(self, count: int, timeout: float, spin: Callable[[], None],
+                             settle_s: float = 0.5) -> list:
+        """Wait until each topic has ``count`` matched subscribers (and every one discovery
+        knows of), held for ``settle_s`` so that the first message is not sent into a
+        half-finished match (dgn_ros.nodes.discovery); returns the topics still lacking."""
+        from dgn_ros.nodes.discovery import ReaderMatchMonitor
+
+        monitor = ReaderMatchMonitor(self.node, list(self.publishers.values()), minimum=count)
         deadline = time.monotonic() + timeout
         while not self.stopped:
-            lacking = [t for t, p in self.publishers.items() if p.get_subscription_count() < count]
+            lacking = monitor.wait(min(0.2, max(0.0, deadline - time.monotonic())), settle_s,
+                                   spin)
             if not lacking or time.monotonic() >= deadline:
-                return lacking
-            spin()
+                return [t for t, p in self.publishers.items()
+                        if p.get_subscription_count() < count]
         return []
 
     def play_once(self) -> None:
