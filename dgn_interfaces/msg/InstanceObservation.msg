@@ -29,3 +29,6 @@ int32 instance_hint
 # Appearance: colour histogram of the instance's pixels (mask, else box) in HSV, 12 x 4 x 4
 # bins (hue-major), as pixel counts (dgn_ros/core/appearance.py). Empty when not computed.
 float32[] appearance
+# Surround: the same histogram of a ring around the box (one box size beyond each side), the
+# instance's own pixels left out: its wall and neighbours. Empty when not computed.
+float32[] surround

@@ -1,4 +1,5 @@
-"""A global appearance descriptor of an instance: the colour histogram of its pixels.
+"""Global appearance descriptors of an instance: the colour histograms of its pixels and of
+what surrounds it.
 
 Why, beside the paper's keypoints (F_int, Sec. III-A.1): the goal is an *instance*, and a house
 often holds several instances of the goal's category (78 of 118 dev episodes). Keypoint
@@ -14,6 +15,15 @@ of one asset apart (nothing that looks only at the object can).
 The descriptor is kept as *pixel counts* (not normalised), so that the IKG can fuse views by
 adding them: a close view with many pixels outweighs a distant one, and the sum is the
 pixel-weighted mean histogram. :func:`appearance_similarity` normalises.
+
+What the object's own pixels cannot give, its surroundings can: :func:`surround_histogram` is
+the same histogram over a ring around the instance's box (the instance's own pixels left out):
+the wall behind it, the floor, what stands beside it. Copies of one asset in different rooms
+then differ by their rooms' walls and neighbours. Measured on the dev houses (goal image
+against views of the goal instance and of its same-asset copies from 1-3 m): Bhattacharyya
+coefficient median 0.85 for the goal instance and 0.60 for the copies, ROC AUC 0.855; at 0.6
+the test keeps 94 % of the goal instance's views and 50 % of the copies' (copies in one room
+look alike from around too).
 """
 
 from __future__ import annotations
@@ -23,6 +33,10 @@ import numpy as np
 #: hue x saturation x value bins (OpenCV HSV: hue in [0, 180), s and v in [0, 256))
 HISTOGRAM_BINS = (12, 4, 4)
 HISTOGRAM_SIZE = int(np.prod(HISTOGRAM_BINS))
+#: the surround ring reaches this many box widths (heights) beyond each side of the box
+SURROUND_RING = 1.0
+#: ... sampled every this many rows and columns
+SURROUND_STRIDE = 2
 
 
 def colour_histogram(rgb: np.ndarray, mask: np.ndarray | None = None,
@@ -34,8 +48,6 @@ def colour_histogram(rgb: np.ndarray, mask: np.ndarray | None = None,
     Only the box (the mask's bounding box when no box is given) is converted to HSV, so the
     cost follows the object's size, not the image's. Empty when nothing is selected.
     """
-    import cv2
-
     img = np.asarray(rgb)
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
         raise ValueError(f"colour_histogram: rgb must be (H, W, 3) uint8, got {img.shape} "
@@ -61,7 +73,66 @@ def colour_histogram(rgb: np.ndarray, mask: np.ndarray | None = None,
     sel = None if m is None else m[r0:r1, c0:c1].astype(np.uint8)
     if sel is not None and not sel.any():
         return np.zeros(0, np.float32)
-    hsv = cv2.cvtColor(np.ascontiguousarray(img[r0:r1, c0:c1]), cv2.COLOR_RGB2HSV)
+    return _hsv_histogram(img[r0:r1, c0:c1], sel)
+
+
+def surround_histogram(rgb: np.ndarray, mask: np.ndarray | None,
+                       box_xyxy: tuple[float, float, float, float] | None,
+                       ring: float = SURROUND_RING) -> np.ndarray:
+    """``(HISTOGRAM_SIZE,)`` float32 pixel counts of what surrounds an instance, in HSV.
+
+    The region is the box grown by ``ring`` times its width and height on every side (clipped
+    to the image) without the instance: its mask when given, else the box itself. The box is
+    the mask's bounding box when not given. It is sampled every ``SURROUND_STRIDE`` rows and
+    columns, so the counts are about 1 / SURROUND_STRIDE**2 of its pixels. Empty when nothing
+    is selected.
+    """
+    img = np.asarray(rgb)
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        raise ValueError(f"surround_histogram: rgb must be (H, W, 3) uint8, got {img.shape} "
+                         f"{img.dtype}")
+    h, w = img.shape[:2]
+    m = None
+    if mask is not None:
+        m = np.asarray(mask, dtype=bool)
+        if m.shape != (h, w):
+            raise ValueError(f"surround_histogram: mask {m.shape} differs from the image "
+                             f"{(h, w)}")
+        if box_xyxy is None:
+            rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+            if rows.size == 0:
+                return np.zeros(0, np.float32)
+            box_xyxy = (cols[0], rows[0], cols[-1], rows[-1])
+    if box_xyxy is None:
+        return np.zeros(0, np.float32)
+    x0, y0, x1, y1 = (float(v) for v in box_xyxy)
+    bw, bh = x1 - x0 + 1.0, y1 - y0 + 1.0
+    if bw <= 0 or bh <= 0:
+        return np.zeros(0, np.float32)
+    outer = (max(x0 - ring * bw, 0.0), max(y0 - ring * bh, 0.0),
+             min(x1 + ring * bw, w - 1.0), min(y1 + ring * bh, h - 1.0))
+    c0, r0 = int(np.floor(outer[0])), int(np.floor(outer[1]))
+    c1, r1 = int(np.ceil(outer[2])) + 1, int(np.ceil(outer[3])) + 1
+    if m is not None:
+        sel = ~m[r0:r1, c0:c1]
+    else:
+        sel = np.ones((r1 - r0, c1 - c0), bool)
+        bx0, by0 = max(int(np.floor(x0)), 0), max(int(np.floor(y0)), 0)
+        sel[max(by0 - r0, 0):max(int(np.ceil(y1)) + 1 - r0, 0),
+            max(bx0 - c0, 0):max(int(np.ceil(x1)) + 1 - c0, 0)] = False
+    # every second row and column: a quarter of the cost (the ring of a near object is most
+    # of the image), the same normalised histogram
+    sel = sel[::SURROUND_STRIDE, ::SURROUND_STRIDE]
+    if not sel.any():
+        return np.zeros(0, np.float32)
+    return _hsv_histogram(img[r0:r1:SURROUND_STRIDE, c0:c1:SURROUND_STRIDE],
+                          sel.astype(np.uint8))
+
+
+def _hsv_histogram(crop: np.ndarray, sel: np.ndarray | None) -> np.ndarray:
+    import cv2
+
+    hsv = cv2.cvtColor(np.ascontiguousarray(crop), cv2.COLOR_RGB2HSV)
     hist = cv2.calcHist([hsv], [0, 1, 2], sel, list(HISTOGRAM_BINS), [0, 180, 0, 256, 0, 256])
     return hist.reshape(-1).astype(np.float32)
 

@@ -135,6 +135,10 @@ class DecisionConfig:
     #: A goal-category instance is the goal when the Bhattacharyya coefficient of its colour
     #: histogram and the goal's reaches this (when both have one; 0: appearance is ignored).
     goal_min_appearance: float = field(default=0.5, metadata=value_range(0.0, 1.0))
+    #: ... and when the histogram of its surroundings (a ring around its box) and the goal
+    #: image's reach this (when both have one; 0: ignored). Copies of one asset look alike;
+    #: their rooms and neighbours may not.
+    goal_min_surround: float = field(default=0.6, metadata=value_range(0.0, 1.0))
     #: A sub-target is marked visited once the robot is this close (or at its approach point).
     visit_radius_m: float = field(default=1.0, metadata=value_range(0.0, lo_open=True))
     #: Frontier clusters smaller than this many cells are ignored when exploring.

@@ -21,8 +21,9 @@ Two rules behind one :class:`DecisionRule` protocol so the evaluation can compar
 Both rules share the goal test and the exploration fallback:
 
 * the goal is *matched* by a goal-category node whose keypoints match the goal image
-  (``goal_min_matches`` and ``goal_min_match_degree``) and whose colour histogram resembles
-  the goal's (``goal_min_appearance``), each test applied when both sides carry the feature;
+  (``goal_min_matches`` and ``goal_min_match_degree``), whose colour histogram resembles
+  the goal's (``goal_min_appearance``) and whose surroundings do (``goal_min_surround``), each
+  test applied when both sides carry the feature;
   with neither (a category-only goal) any goal-category node matches. A matched goal always
   wins; the decision is ``done`` once the robot is within ``success_radius_m`` of it (or the
   navigator reports it stands at its approach point). Unmatched goal-category nodes stay
@@ -54,12 +55,14 @@ DOOR_CATEGORIES = ("Door", "Doorway", "Doorframe")
 @dataclass
 class GoalDescription:
     """What to find: a category (AI2-THOR type) and, optionally, the goal image's F_int
-    (keypoints + descriptors) and the goal instance's colour histogram (``appearance``)."""
+    (keypoints + descriptors), the goal instance's colour histogram (``appearance``) and that
+    of what surrounds it in the goal image (``surround``)."""
 
     category: str
     keypoints: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))
     descriptors: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.float32))
     appearance: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    surround: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
 
     def __post_init__(self) -> None:
         if not isinstance(self.category, str) or not self.category:
@@ -68,6 +71,7 @@ class GoalDescription:
         d = np.asarray(self.descriptors, dtype=np.float32)
         self.descriptors = d if d.ndim == 2 else d.reshape(0, 0)
         self.appearance = np.asarray(self.appearance, dtype=np.float32).reshape(-1)
+        self.surround = np.asarray(self.surround, dtype=np.float32).reshape(-1)
 
 
 @dataclass
@@ -116,17 +120,19 @@ class DecisionRule(Protocol):
 def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     """For every goal-category node: ``(match degree m, confirmed goal?)``.
 
-    Two tests, each applied only when both the goal and the node carry its feature: keypoints
-    (``goal_min_matches`` matches with a match degree of at least ``goal_min_match_degree``)
-    and appearance (colour-histogram similarity of at least ``goal_min_appearance``; 0 turns
-    the test off). The node is confirmed when every applicable test passes - with neither, a
+    Three tests, each applied only when both the goal and the node carry its feature: keypoints
+    (``goal_min_matches`` matches with a match degree of at least ``goal_min_match_degree``),
+    appearance (colour-histogram similarity of at least ``goal_min_appearance``; 0 turns the
+    test off) and surround (the same for the ring around the instance, ``goal_min_surround``:
+    tells copies of one asset in different rooms apart). The node is confirmed when every applicable test passes - with neither, a
     category-only goal, every goal-category node is. m is the mean of the applicable degrees
-    (the keypoint match degree, the appearance similarity), 0 with neither.
+    (the keypoint match degree, the appearance and surround similarities), 0 with none.
     """
     out: dict[int, tuple[float, bool]] = {}
     goal = ctx.goal
     gd = goal.descriptors
     use_app = ctx.cfg.goal_min_appearance > 0 and goal.appearance.size > 0
+    use_surround = ctx.cfg.goal_min_surround > 0 and goal.surround.size > 0
     for nid in ctx.ikg.nodes_of(goal.category):
         if nid in ctx.excluded:
             continue
@@ -143,6 +149,11 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
         if sim is not None:
             degrees.append(sim)
             ok &= sim >= ctx.cfg.goal_min_appearance
+        sim = appearance_similarity(goal.surround, data.get("surround", ())) \
+            if use_surround else None
+        if sim is not None:
+            degrees.append(sim)
+            ok &= sim >= ctx.cfg.goal_min_surround
         out[nid] = (float(np.mean(degrees)) if degrees else 0.0, bool(ok))
     return out
 

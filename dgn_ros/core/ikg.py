@@ -15,7 +15,7 @@ metric position decides; beyond it they tell two nearby instances of one categor
 Among the passing nodes the one with the smallest position + F_ext distance wins; within one
 frame the assignment is one-to-one.
 A matched node is updated (sigma + 1, sigma-weighted running means of position and F_ext, the
-larger keypoint set kept, the appearance histograms added up); otherwise a new node joins the
+larger keypoint set kept, the appearance and surround histograms added up); otherwise a new node joins the
 graph, connected to every reachable instance.
 
 Reachability (Eq. 3): ``w_ij = (1 - lambda) * d + lambda * o`` with d the Euclidean distance
@@ -31,7 +31,8 @@ File format (JSON, UTF-8, not pickle), version 1::
      "nodes": [{"id", "category", "position": [x, y, z], "f_ext": ARRAY, "keypoints": ARRAY,
                 "descriptors": ARRAY, "sigma", "first_seen", "last_seen", "visited", "score",
                 "appearance": ARRAY (optional: colour-histogram pixel counts, summed over the
-                views), "seen_from": [x, y] | null}],
+                views), "surround": ARRAY (optional: the same of the ring around the
+                instance), "seen_from": [x, y] | null}],
      "edges": [[u, v, weight, distance, obstacle_fraction]]}
 
 with ``ARRAY = {"dtype": "float32", "shape": [...], "data": base64 of little-endian bytes}``.
@@ -240,7 +241,8 @@ class InternalKnowledgeGraph:
                             f_ext=np.asarray(f_ext, dtype=np.float32).copy(), keypoints=kp,
                             descriptors=de, sigma=1, first_seen=stamp, last_seen=stamp,
                             visited=False, score=float(ob.score), seen_from=seen_from,
-                            appearance=np.asarray(ob.appearance, np.float32).reshape(-1).copy())
+                            appearance=np.asarray(ob.appearance, np.float32).reshape(-1).copy(),
+                            surround=np.asarray(ob.surround, np.float32).reshape(-1).copy())
         self._index_node(nid)
         return nid
 
@@ -270,10 +272,11 @@ class InternalKnowledgeGraph:
             data["seen_from"] = seen_from
         if np.asarray(ob.keypoints).shape[0] > data["keypoints"].shape[0]:
             data["keypoints"], data["descriptors"] = self._trim(ob)
-        app = np.asarray(ob.appearance, np.float32).reshape(-1)
-        if app.size:  # pixel counts add up: the pixel-weighted mean over the views
-            have = data["appearance"]
-            data["appearance"] = have + app if have.size == app.size else app.copy()
+        for key in ("appearance", "surround"):
+            add = np.asarray(getattr(ob, key), np.float32).reshape(-1)
+            if add.size:  # pixel counts add up: the pixel-weighted mean over the views
+                have = data[key]
+                data[key] = have + add if have.size == add.size else add.copy()
         self._xy[self._slot[nid]] = new[:2]
         return float(np.linalg.norm(new[:2] - old[:2]))
 
@@ -355,6 +358,7 @@ class InternalKnowledgeGraph:
                           "last_seen": float(d["last_seen"]), "visited": bool(d["visited"]),
                           "score": float(d["score"]),
                           "appearance": _encode(d["appearance"]),
+                          "surround": _encode(d["surround"]),
                           "seen_from": None if d["seen_from"] is None
                           else [float(v) for v in d["seen_from"]]})
         edges = [[int(u), int(v), float(e["weight"]), float(e["distance"]),
@@ -417,8 +421,9 @@ class InternalKnowledgeGraph:
                 if kp.ndim != 2 or de.ndim != 2:
                     raise IKGFormatError(f"{w}: keypoints/descriptors must be 2-D")
                 sf = nd["seen_from"]
-                app = (_decode(nd["appearance"], f"{w}.appearance").reshape(-1)
-                       if "appearance" in nd else np.zeros(0, np.float32))  # older files
+                app, sur = ((_decode(nd[k], f"{w}.{k}").reshape(-1) if k in nd
+                             else np.zeros(0, np.float32))  # older files
+                            for k in ("appearance", "surround"))
                 ikg.graph.add_node(nid, category=str(nd["category"]), position=pos,
                                    f_ext=f_ext, keypoints=kp, descriptors=de,
                                    sigma=int(nd["sigma"]), first_seen=float(nd["first_seen"]),
@@ -426,7 +431,8 @@ class InternalKnowledgeGraph:
                                    visited=bool(nd["visited"]), score=float(nd["score"]),
                                    seen_from=None if sf is None else (float(sf[0]),
                                                                       float(sf[1])),
-                                   appearance=app.astype(np.float32))
+                                   appearance=app.astype(np.float32),
+                                   surround=sur.astype(np.float32))
             except IKGFormatError:
                 raise
             except (KeyError, TypeError, ValueError, IndexError) as exc:

@@ -116,7 +116,8 @@ class Navigator:
 
     def set_goal(self, goal: GoalDescription) -> None:
         cat = coco_to_thor(goal.category, set(self.ekg.categories)) or goal.category
-        self.goal = GoalDescription(cat, goal.keypoints, goal.descriptors, goal.appearance)
+        self.goal = GoalDescription(cat, goal.keypoints, goal.descriptors, goal.appearance,
+                                    goal.surround)
         self._state = _StepState()
         self._at_goal_approach = False
         if self.cfg.navigator.scan_at_start:

@@ -28,6 +28,8 @@ class InstanceObservation:
             by the algorithms, only by evaluation.
         appearance: colour histogram of the instance's pixels (pixel counts,
             :func:`dgn_ros.core.appearance.colour_histogram`); empty when not computed.
+        surround: colour histogram of a ring around the instance's box, the instance left
+            out (:func:`dgn_ros.core.appearance.surround_histogram`); empty when not computed.
     """
 
     category: str
@@ -39,3 +41,4 @@ class InstanceObservation:
     stamp: float = 0.0
     instance_hint: int = -1
     appearance: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    surround: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))

@@ -93,8 +93,8 @@ PARAMETERS = [
     ParameterSpec("use_goal_keypoints", False,
                   "pass the goal image's keypoints to the navigator (the harness does not)"),
     ParameterSpec("use_goal_appearance", True,
-                  "pass the goal's colour histogram to the navigator (the harness does, "
-                  "config/sim.yaml perception.appearance)"),
+                  "pass the goal's colour histograms (the instance and its surround) to "
+                  "the navigator (the harness does, config/sim.yaml perception.appearance)"),
     ParameterSpec("describe_timeout_s", 10.0, "wait for describe_goal_image",
                   minimum=0.0, maximum=120.0),
     ParameterSpec("max_steps", 500, "step budget when the goal gives 0 (paper: 500)",
@@ -168,7 +168,8 @@ def observations_from_msg(msg) -> list[InstanceObservation]:
             position=np.array([o.position.x, o.position.y, o.position.z], dtype=np.float64),
             keypoints=kp, descriptors=desc, stamp=stamp_to_ns(o.stamp) * 1e-9,
             instance_hint=int(o.instance_hint),
-            appearance=np.asarray(o.appearance, dtype=np.float32)))
+            appearance=np.asarray(o.appearance, dtype=np.float32),
+            surround=np.asarray(o.surround, dtype=np.float32)))
     return out
 
 
@@ -368,7 +369,7 @@ class DecisionNode(Node):
         goal = goal_handle.request
         feedback = NavigateToImage.Feedback(step=0, state="describing_goal")
         goal_handle.publish_feedback(feedback)
-        category, keypoints, descriptors, appearance = self.describe_goal(goal)
+        category, keypoints, descriptors, appearance, surround = self.describe_goal(goal)
         self.reset_ikg()
         nav = Navigator(self.dgn_cfg, ExternalKnowledgeGraph.from_dict(self.ekg_dict))
         self.navigator = nav
@@ -378,7 +379,8 @@ class DecisionNode(Node):
             category,
             keypoints if p["use_goal_keypoints"] else np.zeros((0, 2), np.float32),
             descriptors if p["use_goal_keypoints"] else np.zeros((0, 0), np.float32),
-            appearance if p["use_goal_appearance"] else np.zeros(0, np.float32)))
+            appearance if p["use_goal_appearance"] else np.zeros(0, np.float32),
+            surround if p["use_goal_appearance"] else np.zeros(0, np.float32)))
         self.get_logger().info(f"goal: {nav.goal.category}")
         self.take_priors(nav)
         max_steps = int(goal.max_steps) or p["max_steps"]
@@ -445,8 +447,9 @@ class DecisionNode(Node):
 
     # ---- pieces of the loop ---------------------------------------------------------------
 
-    def describe_goal(self, goal) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
-        """(category, keypoints, descriptors, colour histogram) of the goal image."""
+    def describe_goal(self, goal) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(category, keypoints, descriptors, colour histogram, surround histogram) of the
+        goal image."""
         from dgn_interfaces.srv import DescribeGoalImage
 
         p = self.params
@@ -463,17 +466,18 @@ class DecisionNode(Node):
                 desc = (np.asarray(resp.descriptors, np.float32).reshape(-1, d) if d
                         else np.zeros((len(kp), 0), np.float32))
                 app = np.asarray(resp.appearance, np.float32)
+                sur = np.asarray(resp.surround, np.float32)
                 self.get_logger().info(f"goal image described: {resp.category} "
                                        f"(score {resp.score:.2f}, {len(kp)} keypoints, "
                                        f"{'a' if app.size else 'no'} colour histogram)")
-                return resp.category, kp, desc, app
+                return resp.category, kp, desc, app, sur
             reason = ("describe_goal_image timed out" if resp is None
                       else f"describe_goal_image failed: {resp.message or 'no category'}")
         if not fallback:
             raise GoalAborted(f"{reason} and the parameter goal_category is empty")
         self.get_logger().warning(f"{reason}; using goal_category '{fallback}'")
         return (fallback, np.zeros((0, 2), np.float32), np.zeros((0, 0), np.float32),
-                np.zeros(0, np.float32))
+                np.zeros(0, np.float32), np.zeros(0, np.float32))
 
     def take_priors(self, nav: Navigator) -> None:
         """The goal's EKG row from ekg_node: logged (``log_priors``) and, with

@@ -155,7 +155,8 @@ def observation_from_msg(m, stamp_s: float) -> InstanceObservation:
         category=m.category, score=float(m.score), bbox=tuple(float(v) for v in m.bbox),
         position=np.array([m.position.x, m.position.y, m.position.z], dtype=np.float64),
         keypoints=kp, descriptors=de, stamp=float(st), instance_hint=int(m.instance_hint),
-        appearance=np.asarray(m.appearance, dtype=np.float32))
+        appearance=np.asarray(m.appearance, dtype=np.float32),
+        surround=np.asarray(m.surround, dtype=np.float32))
 
 
 def snapshot_msg(mapper: IkgMapper, frame_id: str, stamp):

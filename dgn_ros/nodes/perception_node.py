@@ -354,6 +354,8 @@ class PerceptionNode(Node):
             m.instance_hint = int(obs.instance_hint)
             m.appearance = array.array(
                 "f", np.ascontiguousarray(obs.appearance, np.float32).reshape(-1).tobytes())
+            m.surround = array.array(
+                "f", np.ascontiguousarray(obs.surround, np.float32).reshape(-1).tobytes())
             out.observations.append(m)
         return out
 
@@ -400,6 +402,8 @@ class PerceptionNode(Node):
             response.bbox = [float(v) for v in goal.detection.box_xyxy]
             response.appearance = array.array(
                 "f", np.ascontiguousarray(goal.appearance, np.float32).tobytes())
+            response.surround = array.array(
+                "f", np.ascontiguousarray(goal.surround, np.float32).tobytes())
         points = np.asarray(goal.keypoints, np.float32)
         descriptors = np.asarray(goal.descriptors, np.float32)
         response.keypoints = array.array("f", np.ascontiguousarray(points).tobytes())

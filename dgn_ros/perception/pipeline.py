@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from dgn_ros.core.appearance import colour_histogram
+from dgn_ros.core.appearance import colour_histogram, surround_histogram
 from dgn_ros.core.features import external_features
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
@@ -35,6 +35,7 @@ class GoalImageDescription:
     keypoints: np.ndarray
     descriptors: np.ndarray
     appearance: np.ndarray
+    surround: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
 
 
 @dataclass
@@ -110,14 +111,17 @@ class InstancePerception:
                 v = (det.box_xyxy[1] + det.box_xyxy[3]) / 2.0
             position = to_map(backproject(u, v, z, self.intrinsics), t_map_camera)
             inside = kps.inside(det.box_xyxy, det.mask) if kps is not None else None
-            appearance = (colour_histogram(rgb, det.mask, det.box_xyxy)
-                          if self.config.appearance else np.zeros(0, np.float32))
+            none = np.zeros(0, np.float32)
+            appearance, surround = ((colour_histogram(rgb, det.mask, det.box_xyxy),
+                                     surround_histogram(rgb, det.mask, det.box_xyxy))
+                                    if self.config.appearance else (none, none))
             observations.append(InstanceObservation(
                 category=category, score=det.score, bbox=det.box_xyxy, position=position,
                 keypoints=inside.points if inside is not None else np.zeros((0, 2), np.float32),
                 descriptors=inside.descriptors if inside is not None else np.zeros(
                     (0, 0), np.float32),
-                stamp=stamp, instance_hint=det.instance_hint, appearance=appearance))
+                stamp=stamp, instance_hint=det.instance_hint, appearance=appearance,
+                surround=surround))
         t3 = time.perf_counter()
         fext = self.external_features(observations)
         t4 = time.perf_counter()
@@ -135,8 +139,8 @@ class InstancePerception:
         return external_features(pos, idx, len(self.categories), self.config.robot_size_m)
 
     def describe_goal(self, rgb: np.ndarray) -> GoalImageDescription:
-        """The goal image's target: category, detection, keypoints inside it (F_int) and its
-        colour histogram.
+        """The goal image's target: category, detection, keypoints inside it (F_int), its
+        colour histogram and that of its surroundings.
 
         The target is chosen by :func:`dgn_ros.perception.goal.choose_goal` (the detection the
         image faces, preferring COCO-covered categories), the same rule the simulator agents
@@ -163,13 +167,14 @@ class InstancePerception:
             desc = kps.descriptors if kps is not None else np.zeros((0, 0), np.float32)
             return GoalImageDescription(None, None, points, desc, no_app)
         det, category = mapped[pick]
-        app = (colour_histogram(rgb, det.mask, det.box_xyxy) if self.config.appearance
-               else no_app)
+        app, sur = ((colour_histogram(rgb, det.mask, det.box_xyxy),
+                     surround_histogram(rgb, det.mask, det.box_xyxy))
+                    if self.config.appearance else (no_app, no_app))
         if kps is None:
             return GoalImageDescription(category, det, np.zeros((0, 2), np.float32),
-                                        np.zeros((0, 0), np.float32), app)
+                                        np.zeros((0, 0), np.float32), app, sur)
         inside = kps.inside(det.box_xyxy, det.mask)
-        return GoalImageDescription(category, det, inside.points, inside.descriptors, app)
+        return GoalImageDescription(category, det, inside.points, inside.descriptors, app, sur)
 
     def describe_goal_image(self, rgb: np.ndarray, depth: np.ndarray | None = None
                             ) -> tuple[str | None, np.ndarray, np.ndarray]:

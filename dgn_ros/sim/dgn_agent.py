@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dgn_ros.core.appearance import colour_histogram
+from dgn_ros.core.appearance import colour_histogram, surround_histogram
 from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.decision import GoalDescription
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
@@ -87,13 +87,15 @@ def goal_description(frame: Frame, perception, min_keypoints: int = 1
     if det is None:
         return None
     category = det.category
-    appearance = (colour_histogram(frame.rgb, det.mask, det.bbox)
-                  if perception.config.appearance else np.zeros(0, np.float32))
+    none = np.zeros(0, np.float32)
+    appearance, surround = ((colour_histogram(frame.rgb, det.mask, det.bbox),
+                             surround_histogram(frame.rgb, det.mask, det.bbox))
+                            if perception.config.appearance else (none, none))
     extractor = getattr(perception, "extractor", None)
     kps = keypoints_of(frame, det, extractor) if extractor is not None else None
     if kps is None or len(kps) < min_keypoints:
-        return GoalDescription(category, appearance=appearance)
-    return GoalDescription(category, kps.points, kps.descriptors, appearance)
+        return GoalDescription(category, appearance=appearance, surround=surround)
+    return GoalDescription(category, kps.points, kps.descriptors, appearance, surround)
 
 
 _MIN_GOAL_PIXELS = 20

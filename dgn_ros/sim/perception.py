@@ -14,7 +14,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from dgn_ros.core.appearance import colour_histogram
+from dgn_ros.core.appearance import colour_histogram, surround_histogram
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
 from dgn_ros.perception.backprojection import (CameraIntrinsics, backproject as backproject_pixel,
@@ -148,7 +148,8 @@ def to_observations(frame: Frame, detections: list[Detection],
     """Lift detections to :class:`InstanceObservation` (centre from depth, see
     :func:`observation_position`). With an extractor, each observation's F_int is the frame's
     keypoints inside its box and mask (extracted once per frame); without, they stay empty.
-    With ``appearance``, each carries the colour histogram of its mask (box in onnx mode)."""
+    With ``appearance``, each carries the colour histogram of its mask (box in onnx mode) and
+    of the ring around it."""
     kps = extractor.extract(frame.rgb) if extractor is not None and detections else None
     out = []
     for det in detections:
@@ -163,6 +164,7 @@ def to_observations(frame: Frame, detections: list[Detection],
             ob.keypoints, ob.descriptors = inside.points, inside.descriptors
         if appearance:
             ob.appearance = colour_histogram(frame.rgb, det.mask, det.bbox)
+            ob.surround = surround_histogram(frame.rgb, det.mask, det.bbox)
         out.append(ob)
     return out
 

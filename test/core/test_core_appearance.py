@@ -110,3 +110,68 @@ def test_goal_min_appearance_is_validated():
     assert load_config().decision.goal_min_appearance == 0.5
     with pytest.raises(Exception, match="goal_min_appearance"):
         load_config(overrides={"decision.goal_min_appearance": 1.5})
+
+
+def test_surround_is_the_ring_around_the_box_without_the_instance():
+    from dgn_ros.core.appearance import surround_histogram
+
+    img = np.zeros((60, 60, 3), np.uint8)
+    img[:] = (30, 30, 200)                       # blue "wall"
+    img[25:35, 25:35] = (200, 30, 30)            # a red 10 x 10 object
+    mask = np.zeros(img.shape[:2], bool)
+    mask[25:35, 25:35] = True
+    s = surround_histogram(img, mask, None)      # ring: one box size beyond each side
+    assert s.shape == (HISTOGRAM_SIZE,) and s.dtype == np.float32
+    assert s.sum() == (30 * 30 - 100) // 4 and np.count_nonzero(s) == 1   # blue, sampled 1 in 4
+    wall = colour_histogram(img, None, (0, 0, 9, 9))
+    assert appearance_similarity(s, wall) == pytest.approx(1.0)
+    # a box without a mask leaves the whole box out; a narrower ring, fewer pixels
+    assert surround_histogram(img, None, (25, 25, 34, 34)).sum() == (30 * 30 - 100) // 4
+    assert surround_histogram(img, mask, None, ring=0.5).sum() == (20 * 20 - 100) // 4
+    # clipped at the image border
+    corner = np.zeros(img.shape[:2], bool)
+    corner[0:10, 0:10] = True
+    assert surround_histogram(img, corner, None).sum() == (20 * 20 - 100) // 4
+    assert surround_histogram(img, np.zeros(img.shape[:2], bool), None).size == 0
+    assert surround_histogram(img, None, None).size == 0
+    with pytest.raises(ValueError, match="uint8"):
+        surround_histogram(img.astype(np.float32), mask, None)
+    with pytest.raises(ValueError, match="mask"):
+        surround_histogram(img, mask[:10], None)
+
+
+def test_surround_tells_copies_of_one_asset_apart_and_is_kept_by_the_ikg(tmp_path):
+    red, blue, green = (np.zeros(HISTOGRAM_SIZE, np.float32) for _ in range(3))
+    red[0], blue[100], green[50] = 50, 50, 50
+    ikg = InternalKnowledgeGraph(["Sofa"])
+    # two copies of one sofa (same appearance): blue walls around the near one, green far
+    ikg.add_observations([
+        InstanceObservation("Sofa", 1.0, (0, 0, 1, 1), np.array([1.0, 0, 0.4]),
+                            appearance=red, surround=blue),
+        InstanceObservation("Sofa", 1.0, (0, 0, 1, 1), np.array([4.0, 0, 0.4]),
+                            appearance=red, surround=green)])
+    goal = GoalDescription("Sofa", appearance=red, surround=green)
+    cfg = DecisionConfig(goal_min_surround=0.6)
+    ctx = DecisionContext(ikg, goal, lambda c: 0.5, (0.0, 0.0), None, cfg,
+                          MutualNearestNeighbourMatcher())
+    m = goal_match_degrees(ctx)
+    assert m[0] == (pytest.approx(0.5), False) and m[1] == (pytest.approx(1.0), True)
+    assert PriorityRule().decide(ctx).node_id == 1
+    # the test off (0), or a goal without a surround: the nearer copy is the goal again
+    for c, g in ((DecisionConfig(goal_min_surround=0.0), goal),
+                 (cfg, GoalDescription("Sofa", appearance=red))):
+        off = DecisionContext(ikg, g, lambda c: 0.5, (0.0, 0.0), None, c,
+                              MutualNearestNeighbourMatcher())
+        assert PriorityRule().decide(off).node_id == 0
+    # views add up and survive the file; an older file without it loads with none
+    ikg.add_observations([InstanceObservation("Sofa", 1.0, (0, 0, 1, 1),
+                                              np.array([4.02, 0, 0.4]), surround=blue)])
+    assert np.array_equal(ikg.node(1)["surround"], green + blue)
+    ikg.save(tmp_path / "ikg.json")
+    assert np.array_equal(InternalKnowledgeGraph.load(tmp_path / "ikg.json").node(1)["surround"],
+                          green + blue)
+    data = ikg.to_dict()
+    del data["nodes"][1]["surround"]
+    assert InternalKnowledgeGraph.from_dict(data).node(1)["surround"].size == 0
+    with pytest.raises(Exception, match="goal_min_surround"):
+        load_config(overrides={"decision.goal_min_surround": -0.1})

@@ -178,9 +178,11 @@ def test_observation_array_conversion():
     o.descriptor_size = 4
     o.stamp.sec = 3
     o.appearance = [0.0, 7.0, 2.0]
+    o.surround = [4.0]
     arr.observations.append(o)
     (ob,) = observations_from_msg(arr)
     assert ob.appearance.dtype == np.float32 and list(ob.appearance) == [0.0, 7.0, 2.0]
+    assert ob.surround.dtype == np.float32 and list(ob.surround) == [4.0]
     assert ob.category == "Chair" and ob.bbox == (1.0, 2.0, 3.0, 4.0)
     assert np.allclose(ob.position, [1.0, 2.0, 0.3]) and ob.stamp == pytest.approx(3.0)
     assert ob.keypoints.shape == (3, 2) and ob.descriptors.shape == (3, 4)

@@ -196,6 +196,8 @@ def test_observation_message_keeps_the_colour_histogram():
 
     m = InstanceObservation(category="Sofa", score=0.9, bbox=[0.0, 0.0, 4.0, 4.0])
     m.appearance = [1.0, 0.0, 5.0]
+    m.surround = [2.0, 3.0]
     ob = observation_from_msg(m, 2.5)
     assert ob.stamp == 2.5 and list(ob.appearance) == [1.0, 0.0, 5.0]
-    assert ob.appearance.dtype == np.float32
+    assert ob.appearance.dtype == np.float32 == ob.surround.dtype
+    assert list(ob.surround) == [2.0, 3.0]

@@ -61,6 +61,8 @@ def test_ground_truth_observations_from_sim_and_goal_description(ros_env, procs,
             assert len(o.descriptors) == o.descriptor_size * len(o.keypoints) // 2
             # the colour histogram of the instance's mask: one count per mask pixel
             assert len(o.appearance) == HISTOGRAM_SIZE and sum(o.appearance) >= 30
+            # ... and of the ring around its box (the instance left out)
+            assert len(o.surround) == HISTOGRAM_SIZE and sum(o.surround) > 0
             assert stamp_to_ns(o.stamp) == stamp_to_ns(array.header.stamp)
             inst = objects[o.instance_hint]
             # the visible surface lies within the object's box (+ margin) around its centre
@@ -90,6 +92,7 @@ def test_ground_truth_observations_from_sim_and_goal_description(ros_env, procs,
     assert 0 <= x0 < x1 <= WIDTH and 0 <= y0 < y1 <= HEIGHT and ans.score == 1.0
     assert len(ans.descriptors) == ans.descriptor_size * len(ans.keypoints) // 2
     assert len(ans.appearance) == HISTOGRAM_SIZE and sum(ans.appearance) >= 30
+    assert len(ans.surround) == HISTOGRAM_SIZE and sum(ans.surround) > 0
     assert perception.popen.poll() is None and sim.popen.poll() is None
 
 

@@ -151,10 +151,12 @@ def test_goal_appearance_tells_the_two_chairs_apart_from_a_new_viewpoint(two_cha
         obs = {o.instance_hint: o for o in to_observations(frame, per.detect(frame), None,
                                                            appearance=True)}
     assert goal.appearance.size and set(obs) == {0, 1}
+    assert goal.surround.size == obs[0].surround.size == obs[1].surround.size > 0
     assert appearance_similarity(goal.appearance, obs[1].appearance) >= 0.5
     assert appearance_similarity(goal.appearance, obs[0].appearance) < 0.5
     off = GroundTruthPerception(per.instances, PerceptionConfig(appearance=False))
     with HouseSimulator(parse_house(TWO_CHAIRS, 0, TEST_ASSETS),
                         SimulatorConfig(width=320, height=240)) as sim:
         sim.set_pose(2.5, 2.6, 0.0)
-        assert goal_description(sim.render(), off).appearance.size == 0
+        off_goal = goal_description(sim.render(), off)
+        assert off_goal.appearance.size == off_goal.surround.size == 0

@@ -49,6 +49,7 @@ class InterfaceServer(Node):
         res.descriptors = [float(b) / 2 for b in req.depth.data[:6]]
         res.descriptor_size = 3
         res.appearance = [float(req.image.height), 0.5]
+        res.surround = [float(req.image.width)]
         return res
 
     def load(self, req, res):

@@ -87,7 +87,7 @@ def test_services_and_action(ros_env, procs, client_node):
     assert list(res.bbox) == [0.0, 1.0, 4.0, 2.0]
     assert list(res.keypoints) == [0.0, 1.0, 2.0, 3.0]
     assert list(res.descriptors) == [5.0, 5.5, 6.0, 6.5, 7.0, 7.5] and res.descriptor_size == 3
-    assert list(res.appearance) == [2.0, 0.5]
+    assert list(res.appearance) == [2.0, 0.5] and list(res.surround) == [4.0]
 
     client = node.create_client(LoadEpisode, "load_episode")
     res = _call(node, client, LoadEpisode.Request(episodes_file="e.json", episode_index=7))
