@@ -19,11 +19,13 @@ pixel-weighted mean histogram. :func:`appearance_similarity` normalises.
 What the object's own pixels cannot give, its surroundings can: :func:`surround_histogram` is
 the same histogram over a ring around the instance's box (the instance's own pixels left out):
 the wall behind it, the floor, what stands beside it. Copies of one asset in different rooms
-then differ by their rooms' walls and neighbours. Measured on the dev houses (goal image
-against views of the goal instance and of its same-asset copies from 1-3 m): Bhattacharyya
-coefficient median 0.85 for the goal instance and 0.60 for the copies, ROC AUC 0.855; at 0.6
-the test keeps 94 % of the goal instance's views and 50 % of the copies' (copies in one room
-look alike from around too).
+then differ by their rooms' walls and neighbours. Measured by
+``benchmarks/measure_goal_cues.py`` on the 118 dev episodes (the 74 with other instances of
+the goal's category and >= 100 goal pixels in the goal image, against views from 1-3 m): for
+same-asset copies the instance histogram separates nothing (ROC AUC 0.62) and the surround
+does (AUC 0.86; median coefficient 0.83 for the goal instance, 0.57 for the copies); at 0.6
+the surround test keeps 95 % of the goal instance's views and 48 % of the copies' (copies in
+one room look alike from around too).
 """
 
 from __future__ import annotations

@@ -124,9 +124,10 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     (``goal_min_matches`` matches with a match degree of at least ``goal_min_match_degree``),
     appearance (colour-histogram similarity of at least ``goal_min_appearance``; 0 turns the
     test off) and surround (the same for the ring around the instance, ``goal_min_surround``:
-    tells copies of one asset in different rooms apart). The node is confirmed when every applicable test passes - with neither, a
-    category-only goal, every goal-category node is. m is the mean of the applicable degrees
-    (the keypoint match degree, the appearance and surround similarities), 0 with none.
+    tells copies of one asset in different rooms apart). The node is confirmed when every
+    applicable test passes - with none, a category-only goal, every goal-category node is. m
+    is the mean of the applicable degrees (the keypoint match degree, the appearance and
+    surround similarities), 0 with none.
     """
     out: dict[int, tuple[float, bool]] = {}
     goal = ctx.goal

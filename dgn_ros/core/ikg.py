@@ -15,8 +15,8 @@ metric position decides; beyond it they tell two nearby instances of one categor
 Among the passing nodes the one with the smallest position + F_ext distance wins; within one
 frame the assignment is one-to-one.
 A matched node is updated (sigma + 1, sigma-weighted running means of position and F_ext, the
-larger keypoint set kept, the appearance and surround histograms added up); otherwise a new node joins the
-graph, connected to every reachable instance.
+larger keypoint set kept, the appearance and surround histograms added up); otherwise a new
+node joins the graph, connected to every reachable instance.
 
 Reachability (Eq. 3): ``w_ij = (1 - lambda) * d + lambda * o`` with d the Euclidean distance
 (metres) and o the obstacle fraction of the straight line between the two instances on the
