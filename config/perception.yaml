@@ -23,4 +23,4 @@ depth:
   min_valid_pixels: 10
 robot_size_m: 0.2
 threads: 0
-appearance: true           # colour histogram per observation and goal (dgn_ros/core/appearance.py)
+appearance: true           # colour histograms (instance + surround) per observation and goal (core/appearance.py)

@@ -86,8 +86,9 @@ class PerceptionConfig:
     robot_size_m: float = field(default=0.2, metadata=value_range(0.0, 10.0, lo_open=True))
     #: onnxruntime intra-op threads (0: all cores).
     threads: int = field(default=0, metadata=value_range(0, 256))
-    #: Colour histogram of every observation and of the goal (dgn_ros/core/appearance.py), so
-    #: that the goal instance is told from other instances of its category.
+    #: Colour histograms of every observation and of the goal, of the instance and of the ring
+    #: around it (dgn_ros/core/appearance.py), so that the goal instance is told from other
+    #: instances of its category and from copies of its asset.
     appearance: bool = True
 
 

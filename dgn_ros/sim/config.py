@@ -105,8 +105,9 @@ class PerceptionConfig:
     #: ratio 0.8, so goals are never confirmed (dev: DGN SR 13.3 with orb, see results)
     keypoints: str = "none"
     max_keypoints: int = 1024  # per image, strongest first
-    #: colour histogram of every observation and of the goal (dgn_ros/core/appearance.py): tells
-    #: the goal instance from other instances of its category, from any viewpoint
+    #: colour histograms of every observation and of the goal, of the instance and of the ring
+    #: around it (dgn_ros/core/appearance.py): tell the goal instance from other instances of
+    #: its category (and copies of its asset in other rooms), from any viewpoint
     appearance: bool = True
     #: detector config of the ``onnx`` mode; "" = config/perception.yaml (nanodet)
     detector_config: str = ""
