@@ -22,6 +22,11 @@ the episode's fields plus ``houses_file``, ``episodes_file``, ``episode_index`` 
 ids of the goal image, same stamp as the goal image: lets a ground-truth perception node
 describe the goal image).
 
+Before an episode's first frame the node waits (``match_wait_s``, ``match_settle_s``) until its
+camera and ``/tf`` publishers are matched with every subscriber discovery knows of: in lock-step
+a frame lost to a half-finished match is never sent again (:mod:`dgn_ros.nodes.discovery`). A
+subscriber that never matches (an incompatible QoS) is named in a WARN after the wait.
+
 The clock never goes backwards: it starts at 1 s and advances ``step_period_s`` per discrete
 action and per episode load, and by 1 / ``cmd_vel_rate_hz`` per velocity tick, so a replay is
 deterministic whatever the wall-clock speed.
