@@ -177,3 +177,29 @@ def test_bad_start_up_episode_is_one_error_line(ros_env, procs, tmp_path):
     sim = procs(sim_args(["-p", f"episodes_file:={bad}"]), ros_env)
     assert sim.wait(60) == 2
     assert "sim_node: error:" in sim.output and "field 'format'" in sim.output
+
+
+def test_a_subscriber_that_never_matches_is_named_after_match_wait_s(ros_env, procs, probe,
+                                                                       episodes_file):
+    """A reliable reader of a best-effort camera (an incompatible QoS) is known to discovery
+    but never matched: the first frame goes out after match_wait_s, with a WARN naming it."""
+    import time
+
+    from dgn_interfaces.srv import LoadEpisode
+    from sensor_msgs.msg import Image
+
+    sim = procs(sim_args(["-p", "reliability:=best_effort", "-p", "match_wait_s:=1.0"]),
+                ros_env)
+    sim.wait_for("sim_node ready", timeout=60)
+    probe.listen(Image, "camera/camera/color/image_raw", reliable())
+    probe.spin_until(lambda: probe.node.count_subscribers(
+        "camera/camera/color/image_raw") >= 1, 20, "the reader discovered")
+    t0 = time.monotonic()
+    res = probe.call(LoadEpisode, "sim/load_episode",
+                     LoadEpisode.Request(episodes_file=str(episodes_file), episode_index=0))
+    assert res.success, res.message
+    assert time.monotonic() - t0 >= 1.0
+    sim.wait_for(r"discovery unfinished: /camera/camera/color/image_raw \(0 of 1 subscribers "
+                 r"matched\)", timeout=20)
+    probe.spin_until(lambda: probe.diagnostics_warn("sim_node", "discovery unfinished"), 20,
+                     "the WARN on /diagnostics")
