@@ -50,23 +50,10 @@ def colour_histogram(rgb: np.ndarray, mask: np.ndarray | None = None,
     Only the box (the mask's bounding box when no box is given) is converted to HSV, so the
     cost follows the object's size, not the image's. Empty when nothing is selected.
     """
-    img = np.asarray(rgb)
-    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-        raise ValueError(f"colour_histogram: rgb must be (H, W, 3) uint8, got {img.shape} "
-                         f"{img.dtype}")
-    h, w = img.shape[:2]
-    m = None
-    if mask is not None:
-        m = np.asarray(mask, dtype=bool)
-        if m.shape != (h, w):
-            raise ValueError(f"colour_histogram: mask {m.shape} differs from the image {(h, w)}")
-        if box_xyxy is None:
-            rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
-            if rows.size == 0:
-                return np.zeros(0, np.float32)
-            box_xyxy = (cols[0], rows[0], cols[-1], rows[-1])
-    elif box_xyxy is None:
+    img, m, box_xyxy = _instance_inputs("colour_histogram", rgb, mask, box_xyxy)
+    if box_xyxy is None:
         return np.zeros(0, np.float32)
+    h, w = img.shape[:2]
     x0, y0, x1, y1 = box_xyxy
     c0, r0 = max(int(np.floor(x0)), 0), max(int(np.floor(y0)), 0)
     c1, r1 = min(int(np.ceil(x1)) + 1, w), min(int(np.ceil(y1)) + 1, h)
@@ -89,24 +76,10 @@ def surround_histogram(rgb: np.ndarray, mask: np.ndarray | None,
     columns, so the counts are about 1 / SURROUND_STRIDE**2 of its pixels. Empty when nothing
     is selected.
     """
-    img = np.asarray(rgb)
-    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-        raise ValueError(f"surround_histogram: rgb must be (H, W, 3) uint8, got {img.shape} "
-                         f"{img.dtype}")
-    h, w = img.shape[:2]
-    m = None
-    if mask is not None:
-        m = np.asarray(mask, dtype=bool)
-        if m.shape != (h, w):
-            raise ValueError(f"surround_histogram: mask {m.shape} differs from the image "
-                             f"{(h, w)}")
-        if box_xyxy is None:
-            rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
-            if rows.size == 0:
-                return np.zeros(0, np.float32)
-            box_xyxy = (cols[0], rows[0], cols[-1], rows[-1])
+    img, m, box_xyxy = _instance_inputs("surround_histogram", rgb, mask, box_xyxy)
     if box_xyxy is None:
         return np.zeros(0, np.float32)
+    h, w = img.shape[:2]
     x0, y0, x1, y1 = (float(v) for v in box_xyxy)
     bw, bh = x1 - x0 + 1.0, y1 - y0 + 1.0
     if bw <= 0 or bh <= 0:
@@ -129,6 +102,24 @@ def surround_histogram(rgb: np.ndarray, mask: np.ndarray | None,
         return np.zeros(0, np.float32)
     return _hsv_histogram(img[r0:r1:SURROUND_STRIDE, c0:c1:SURROUND_STRIDE],
                           sel.astype(np.uint8))
+
+
+def _instance_inputs(who: str, rgb, mask, box_xyxy):
+    """The checked image, the boolean mask (or None) and the box (the mask's bounding box when
+    not given; None when the mask is empty or neither is given)."""
+    img = np.asarray(rgb)
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        raise ValueError(f"{who}: rgb must be (H, W, 3) uint8, got {img.shape} {img.dtype}")
+    m = None
+    if mask is not None:
+        m = np.asarray(mask, dtype=bool)
+        if m.shape != img.shape[:2]:
+            raise ValueError(f"{who}: mask {m.shape} differs from the image {img.shape[:2]}")
+        if box_xyxy is None:
+            rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+            if rows.size:
+                box_xyxy = (cols[0], rows[0], cols[-1], rows[-1])
+    return img, m, box_xyxy
 
 
 def _hsv_histogram(crop: np.ndarray, sel: np.ndarray | None) -> np.ndarray:
