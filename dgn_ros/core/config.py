@@ -139,6 +139,10 @@ class DecisionConfig:
     #: image's reach this (when both have one; 0: ignored). Copies of one asset look alike;
     #: their rooms and neighbours may not.
     goal_min_surround: float = field(default=0.6, metadata=value_range(0.0, 1.0))
+    #: With a step budget: once this few decisions are left, the best unconfirmed
+    #: goal-category node is taken as the goal instead of exploring on (0: only when nothing
+    #: is left to explore).
+    guess_reserve_steps: int = field(default=80, metadata=value_range(0))
     #: A sub-target is marked visited once the robot is this close (or at its approach point).
     visit_radius_m: float = field(default=1.0, metadata=value_range(0.0, lo_open=True))
     #: Frontier clusters smaller than this many cells are ignored when exploring.

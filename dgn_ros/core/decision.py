@@ -32,7 +32,9 @@ Both rules share the goal test and the exploration fallback:
   space, clusters of at least ``min_frontier_cells``), target = the frontier cell nearest to
   the robot; with no frontier either, the best unmatched goal-category node (highest m, then
   nearest) is taken as the goal - a best guess rather than giving up - and without one the
-  decision is ``none``.
+  decision is ``none``. The best guess also comes before exploring once the goal's step budget
+  is nearly spent (``guess_reserve_steps`` decisions left): a true goal instance whose view
+  failed a test is better than a budget that runs out.
 """
 
 from __future__ import annotations
@@ -107,6 +109,8 @@ class DecisionContext:
     #: one would only fail in A* (and each failure used to cost a step and the frontier)
     reachable: Callable[[], np.ndarray | None] | None = None
     reach_tolerance_cells: float = 2.0
+    #: decisions left in the goal's step budget, this one included (None: no budget known)
+    steps_left: int | None = None
 
 
 @runtime_checkable
@@ -186,7 +190,13 @@ def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
 
 def _explore_or_best_guess(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
                            explore: Callable[[DecisionContext], "Decision"]) -> "Decision":
-    """Explore; when nothing is left to explore, go to the best unconfirmed goal candidate."""
+    """Explore; when nothing is left to explore, or the step budget is nearly spent
+    (``guess_reserve_steps``), go to the best unconfirmed goal candidate."""
+    reserve = ctx.cfg.guess_reserve_steps
+    if reserve > 0 and ctx.steps_left is not None and ctx.steps_left <= reserve:
+        guess = _goal_decision(ctx, matches, unconfirmed=True)
+        if guess is not None:
+            return guess
     d = explore(ctx)
     if d.kind == "none":
         guess = _goal_decision(ctx, matches, unconfirmed=True)

@@ -64,6 +64,7 @@ class _StepState:
     last_action: str | None = None
     last_pose: tuple[float, float, float] | None = None
     scan_turns: int = 0   # RotateLeft actions of a look-around scan still to come
+    steps: int = 0        # actions returned since set_goal
 
 
 class Navigator:
@@ -79,6 +80,7 @@ class Navigator:
         self.use_ikg = config.navigator.use_ikg
         self._episode = 0
         self.goal: GoalDescription | None = None
+        self.max_steps: int | None = None
         self.reset()
 
     # ---- episode --------------------------------------------------------------------------
@@ -114,7 +116,10 @@ class Navigator:
         self.excluded = set()
         return len(ikg)
 
-    def set_goal(self, goal: GoalDescription) -> None:
+    def set_goal(self, goal: GoalDescription, max_steps: int | None = None) -> None:
+        """The goal, and its step budget (None: unknown; the decision's
+        ``guess_reserve_steps`` needs it)."""
+        self.max_steps = max_steps
         cat = coco_to_thor(goal.category, set(self.ekg.categories)) or goal.category
         self.goal = GoalDescription(cat, goal.keypoints, goal.descriptors, goal.appearance,
                                     goal.surround)
@@ -189,7 +194,9 @@ class Navigator:
                               self.cfg.decision, self.matcher, self._at_goal_approach,
                               frozenset(self.excluded), tuple(self.explored_xy), reachable,
                               max(self.cfg.planning.robot_radius_m, self.grid.resolution)
-                              / self.grid.resolution if self.grid is not None else 2.0)
+                              / self.grid.resolution if self.grid is not None else 2.0,
+                              None if self.max_steps is None
+                              else self.max_steps - self._state.steps)
         return self.rule.decide(ctx)
 
     def _blocked(self, around_xy: tuple[float, float] | None = None) -> np.ndarray:
@@ -278,6 +285,11 @@ class Navigator:
              K: np.ndarray | None, T_map_camera: np.ndarray | None,
              robot_pose: Sequence[float], stamp: float = 0.0) -> str:
         """Observe, then return the next discrete action (``"Done"`` ends the episode)."""
+        action = self._step(observations, depth_m, K, T_map_camera, robot_pose, stamp)
+        self._state.steps += 1
+        return action
+
+    def _step(self, observations, depth_m, K, T_map_camera, robot_pose, stamp) -> str:
         self.observe(observations, depth_m, K, T_map_camera, robot_pose, stamp)
         st = self._state
         p = self.cfg.planning

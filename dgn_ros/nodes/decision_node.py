@@ -375,15 +375,15 @@ class DecisionNode(Node):
         self.navigator = nav
         nav.reset()
         self.resume_ikg(nav)
+        max_steps = int(goal.max_steps) or p["max_steps"]
         nav.set_goal(GoalDescription(
             category,
             keypoints if p["use_goal_keypoints"] else np.zeros((0, 2), np.float32),
             descriptors if p["use_goal_keypoints"] else np.zeros((0, 0), np.float32),
             appearance if p["use_goal_appearance"] else np.zeros(0, np.float32),
-            surround if p["use_goal_appearance"] else np.zeros(0, np.float32)))
+            surround if p["use_goal_appearance"] else np.zeros(0, np.float32)), max_steps)
         self.get_logger().info(f"goal: {nav.goal.category}")
         self.take_priors(nav)
-        max_steps = int(goal.max_steps) or p["max_steps"]
         with self._cond:
             self._base_path = 0.0
             # The first frame is the newest one the camera sent (in the simulator the frame

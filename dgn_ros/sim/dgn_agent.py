@@ -124,7 +124,7 @@ class DGNAgent:
             self.failure = "goal image: the perception recognised no object in it"
             return
         self.failure = ""
-        self.navigator.set_goal(self.goal)
+        self.navigator.set_goal(self.goal, episode.max_steps)
         self.goal_category = self.navigator.goal.category  # recorded with the result
 
     def act(self, frame: Frame | None) -> str:

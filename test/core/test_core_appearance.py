@@ -175,3 +175,58 @@ def test_surround_tells_copies_of_one_asset_apart_and_is_kept_by_the_ikg(tmp_pat
     assert InternalKnowledgeGraph.from_dict(data).node(1)["surround"].size == 0
     with pytest.raises(Exception, match="goal_min_surround"):
         load_config(overrides={"decision.goal_min_surround": -0.1})
+
+
+def test_a_nearly_spent_budget_takes_the_best_guess_before_exploring():
+    from dgn_ros.core.occupancy import OccupancyGrid
+
+    red, blue = np.zeros(HISTOGRAM_SIZE, np.float32), np.zeros(HISTOGRAM_SIZE, np.float32)
+    red[0], blue[100] = 50, 50
+    ikg, goal = _two_sofas(red, blue, blue)      # no sofa confirmed as the goal
+    for nid in ikg.node_ids:
+        ikg.mark_visited(nid)                    # both looked at already
+    grid = OccupancyGrid(0.1, (-5.0, -5.0), (100, 100))
+    xs, ys = np.meshgrid(np.arange(-1.95, 1.95, 0.05), np.arange(-1.95, 1.95, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))   # unknown beyond: frontiers
+
+    def decide(steps_left, reserve=80):
+        ctx = DecisionContext(ikg, goal, lambda c: 0.5, (0.0, 0.0), grid,
+                              DecisionConfig(guess_reserve_steps=reserve),
+                              MutualNearestNeighbourMatcher(), steps_left=steps_left)
+        return PriorityRule().decide(ctx)
+
+    assert decide(None).kind == "explore"        # no budget known
+    assert decide(81).kind == "explore"
+    d = decide(80)
+    assert d.is_goal and "best unconfirmed goal candidate" in d.reason
+    assert decide(5, reserve=0).kind == "explore"   # off
+    assert load_config().decision.guess_reserve_steps == 80
+    with pytest.raises(Exception, match="guess_reserve_steps"):
+        load_config(overrides={"decision.guess_reserve_steps": -1})
+
+
+def test_the_navigator_counts_its_decisions_against_the_budget():
+    from dgn_ros.core.ekg import ExternalKnowledgeGraph
+    from dgn_ros.core.navigator import Navigator
+
+    nav = Navigator(load_config(), ExternalKnowledgeGraph.load())
+    seen = []
+    rule = nav.rule
+
+    class Spy:
+        name = rule.name
+
+        def decide(self, ctx):
+            seen.append(ctx.steps_left)
+            return rule.decide(ctx)
+
+    nav.rule = Spy()
+    nav.set_goal(GoalDescription("Sofa"), max_steps=10)
+    pose = (0.0, 0.0, 0.0)
+    for _ in range(3):
+        nav.step([], None, None, None, pose)
+    assert seen and seen[0] == 10 and seen[-1] == 8 and sorted(seen, reverse=True) == seen
+    nav.set_goal(GoalDescription("Sofa"))            # no budget: nothing counted down
+    seen.clear()
+    nav.step([], None, None, None, pose)
+    assert seen and all(s is None for s in seen)
