@@ -104,6 +104,16 @@ def surround_histogram(rgb: np.ndarray, mask: np.ndarray | None,
                           sel.astype(np.uint8))
 
 
+def instance_histograms(rgb: np.ndarray, mask: np.ndarray | None,
+                        box_xyxy: tuple[float, float, float, float] | None,
+                        enabled: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """``(colour_histogram, surround_histogram)`` of one instance, what every producer of
+    observations and goal descriptions attaches; two empty arrays when not ``enabled``."""
+    if not enabled:
+        return np.zeros(0, np.float32), np.zeros(0, np.float32)
+    return (colour_histogram(rgb, mask, box_xyxy), surround_histogram(rgb, mask, box_xyxy))
+
+
 def _instance_inputs(who: str, rgb, mask, box_xyxy):
     """The checked image, the boolean mask (or None) and the box (the mask's bounding box when
     not given; None when the mask is empty or neither is given)."""

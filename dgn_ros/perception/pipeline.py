@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from dgn_ros.core.appearance import colour_histogram, surround_histogram
+from dgn_ros.core.appearance import instance_histograms
 from dgn_ros.core.features import external_features
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
@@ -111,10 +111,8 @@ class InstancePerception:
                 v = (det.box_xyxy[1] + det.box_xyxy[3]) / 2.0
             position = to_map(backproject(u, v, z, self.intrinsics), t_map_camera)
             inside = kps.inside(det.box_xyxy, det.mask) if kps is not None else None
-            none = np.zeros(0, np.float32)
-            appearance, surround = ((colour_histogram(rgb, det.mask, det.box_xyxy),
-                                     surround_histogram(rgb, det.mask, det.box_xyxy))
-                                    if self.config.appearance else (none, none))
+            appearance, surround = instance_histograms(rgb, det.mask, det.box_xyxy,
+                                                       self.config.appearance)
             observations.append(InstanceObservation(
                 category=category, score=det.score, bbox=det.box_xyxy, position=position,
                 keypoints=inside.points if inside is not None else np.zeros((0, 2), np.float32),
@@ -167,9 +165,7 @@ class InstancePerception:
             desc = kps.descriptors if kps is not None else np.zeros((0, 0), np.float32)
             return GoalImageDescription(None, None, points, desc, no_app)
         det, category = mapped[pick]
-        app, sur = ((colour_histogram(rgb, det.mask, det.box_xyxy),
-                     surround_histogram(rgb, det.mask, det.box_xyxy))
-                    if self.config.appearance else (no_app, no_app))
+        app, sur = instance_histograms(rgb, det.mask, det.box_xyxy, self.config.appearance)
         if kps is None:
             return GoalImageDescription(category, det, np.zeros((0, 2), np.float32),
                                         np.zeros((0, 0), np.float32), app, sur)

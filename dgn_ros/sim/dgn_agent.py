@@ -18,10 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-
-import numpy as np
-
-from dgn_ros.core.appearance import colour_histogram, surround_histogram
+from dgn_ros.core.appearance import instance_histograms
 from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.decision import GoalDescription
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
@@ -87,10 +84,8 @@ def goal_description(frame: Frame, perception, min_keypoints: int = 1
     if det is None:
         return None
     category = det.category
-    none = np.zeros(0, np.float32)
-    appearance, surround = ((colour_histogram(frame.rgb, det.mask, det.bbox),
-                             surround_histogram(frame.rgb, det.mask, det.bbox))
-                            if perception.config.appearance else (none, none))
+    appearance, surround = instance_histograms(frame.rgb, det.mask, det.bbox,
+                                               perception.config.appearance)
     extractor = getattr(perception, "extractor", None)
     kps = keypoints_of(frame, det, extractor) if extractor is not None else None
     if kps is None or len(kps) < min_keypoints:

@@ -14,7 +14,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from dgn_ros.core.appearance import colour_histogram, surround_histogram
+from dgn_ros.core.appearance import instance_histograms
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
 from dgn_ros.perception.backprojection import (CameraIntrinsics, backproject as backproject_pixel,
@@ -163,8 +163,7 @@ def to_observations(frame: Frame, detections: list[Detection],
             inside = kps.inside(det.bbox, det.mask)
             ob.keypoints, ob.descriptors = inside.points, inside.descriptors
         if appearance:
-            ob.appearance = colour_histogram(frame.rgb, det.mask, det.bbox)
-            ob.surround = surround_histogram(frame.rgb, det.mask, det.bbox)
+            ob.appearance, ob.surround = instance_histograms(frame.rgb, det.mask, det.bbox)
         out.append(ob)
     return out
 
