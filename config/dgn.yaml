@@ -52,6 +52,8 @@ decision:                         # Sec. III-B
   guess_reserve_steps: 80         # this few steps left: take the best unconfirmed goal candidate; 0: off
   visit_radius_m: 1.0
   min_frontier_cells: 3
+  coverage_radius_m: 1.5          # no frontier left: go where the robot has not been within this; 0: off
+  frontier_distance: straight     # nearest frontier: straight (line) | driving (along free cells)
   random_seed: 0
 
 planning:                         # Sec. III-C

@@ -147,6 +147,15 @@ class DecisionConfig:
     visit_radius_m: float = field(default=1.0, metadata=value_range(0.0, lo_open=True))
     #: Frontier clusters smaller than this many cells are ignored when exploring.
     min_frontier_cells: int = field(default=3, metadata=value_range(1))
+    #: Once no frontier is left: drive to the nearest reachable free cell farther than this
+    #: from everywhere the robot has been, to see small objects from close by (a phone
+    #: across a fully mapped room is a few pixels); 0: give up at once, as before.
+    coverage_radius_m: float = field(default=1.5, metadata=value_range(0.0))
+    #: How "the nearest frontier" is measured: "straight" (line of sight, the default) or
+    #: "driving" (along the free cells). Driving distance wastes fewer metres per success
+    #: but finds fewer goals on dev (it prefers the nooks of the room the robot is in to the
+    #: unknown room behind a wall), so it is not the default.
+    frontier_distance: Literal["straight", "driving"] = "straight"
     #: Seed of the random prompts of the w/o-EKG ablation.
     random_seed: int = 0
 

@@ -109,6 +109,11 @@ class DecisionContext:
     #: one would only fail in A* (and each failure used to cost a step and the frontier)
     reachable: Callable[[], np.ndarray | None] | None = None
     reach_tolerance_cells: float = 2.0
+    #: (ends mask) -> driving distances in metres from the robot over ``grid``, final at least
+    #: up to the nearest end cell (inf: no way there); None: straight-line distances are used
+    path_distances: Callable[[np.ndarray], np.ndarray | None] | None = None
+    #: where the robot has been (map x, y), for the coverage search once no frontier is left
+    travelled_xy: tuple[tuple[float, float], ...] = ()
     #: decisions left in the goal's step budget, this one included (None: no budget known)
     steps_left: int | None = None
 
@@ -188,6 +193,21 @@ def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
                     reason=f"{what} (m={matches[best][0]:.2f}), approaching")
 
 
+def preempting_goal(ctx: DecisionContext) -> Decision | None:
+    """The goal decision that ends whatever the robot is doing: a confirmed goal node, or,
+    once the step budget is nearly spent (``guess_reserve_steps``), the best unconfirmed one.
+    Both rules put it first, so the navigator asks only this between decisions (while a scan
+    turns or a path is followed) instead of running the whole rule each step."""
+    matches = goal_match_degrees(ctx)
+    goal = _goal_decision(ctx, matches)
+    if goal is not None:
+        return goal
+    reserve = ctx.cfg.guess_reserve_steps
+    if reserve > 0 and ctx.steps_left is not None and ctx.steps_left <= reserve:
+        return _goal_decision(ctx, matches, unconfirmed=True)
+    return None
+
+
 def _explore_or_best_guess(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
                            explore: Callable[[DecisionContext], "Decision"]) -> "Decision":
     """Explore; when nothing is left to explore, or the step budget is nearly spent
@@ -199,10 +219,49 @@ def _explore_or_best_guess(ctx: DecisionContext, matches: dict[int, tuple[float,
             return guess
     d = explore(ctx)
     if d.kind == "none":
+        covered = cover_unvisited(ctx)
+        if covered.kind == "explore":
+            return covered
         guess = _goal_decision(ctx, matches, unconfirmed=True)
         if guess is not None:
             return guess
     return d
+
+
+def cover_unvisited(ctx: DecisionContext) -> Decision:
+    """With no frontier left, the nearest reachable free cell farther than
+    ``coverage_radius_m`` from everywhere the robot has been (and from every exploration
+    target it gave up on): a fully mapped room still hides what is too small to be detected
+    from across it, and the robot used to say Done there with half its budget left. Each
+    target reached covers its surroundings, so the search ends once every reachable cell is
+    within the radius of the robot's path."""
+    radius = ctx.cfg.coverage_radius_m
+    grid = ctx.grid
+    if radius <= 0 or grid is None:
+        return Decision("none", reason="no candidate instance, no frontier, no coverage search")
+    import cv2
+
+    pts = np.array(list(ctx.travelled_xy) + list(ctx.explored_xy) + [ctx.robot_xy],
+                   dtype=np.float64).reshape(-1, 2)
+    cells = grid.world_to_cells(pts)
+    inside = ((cells[:, 0] >= 0) & (cells[:, 0] < grid.shape[0]) &
+              (cells[:, 1] >= 0) & (cells[:, 1] < grid.shape[1]))
+    seeds = np.ones(grid.shape, dtype=np.uint8)
+    seeds[cells[inside, 0], cells[inside, 1]] = 0
+    far = cv2.distanceTransform(seeds, cv2.DIST_L2, 5) * grid.resolution > radius
+    cand = grid.free() & far
+    reach = ctx.reachable() if ctx.reachable is not None else None
+    if reach is not None:
+        cand &= reach
+    if not cand.any():
+        return Decision("none", reason="no candidate instance, no frontier, all covered")
+    rc = np.argwhere(cand)
+    xy = grid.cells_to_world(rc)
+    d = np.hypot(xy[:, 0] - ctx.robot_xy[0], xy[:, 1] - ctx.robot_xy[1])
+    i = int(np.argmin(d))
+    return Decision("explore", None, (float(xy[i, 0]), float(xy[i, 1])),
+                    reason=f"no frontier left: nearest place not yet passed within "
+                           f"{radius:.1f} m ({d[i]:.2f} m)")
 
 
 def _frontiers(ctx: DecisionContext) -> list:
@@ -233,12 +292,23 @@ def _frontiers(ctx: DecisionContext) -> list:
 
 def explore_nearest_frontier(ctx: DecisionContext) -> Decision:
     """Go to the frontier cell nearest to the robot (clusters >= min_frontier_cells; cells near
-    already-reached exploration targets are ignored)."""
+    already-reached exploration targets are ignored).
+
+    Nearest in a straight line, or by driving distance when the context measures it
+    (``path_distances``, ``decision.frontier_distance: driving``): a frontier beyond a wall
+    can be 0.8 m away in a straight line and 20 m by the corridor. On dev the straight line
+    finds more goals all the same (the unknown beyond a wall is often the next room, which
+    the driving choice leaves for the nooks of this one), so it stays the default.
+    """
     if ctx.grid is None:
         return Decision("none", reason="no map yet")
     fronts = _frontiers(ctx)
     if not fronts:
         return Decision("none", reason="no candidate instance and no frontier")
+    if ctx.path_distances is not None:
+        d = _nearest_frontier_by_path(ctx, fronts)
+        if d is not None:
+            return d
     best_xy, best_d, best_size = None, math.inf, 0
     for f in fronts:
         xy = ctx.grid.cells_to_world(f.cells)
@@ -248,6 +318,35 @@ def explore_nearest_frontier(ctx: DecisionContext) -> Decision:
             best_xy, best_d, best_size = (float(xy[i, 0]), float(xy[i, 1])), float(d[i]), f.size
     return Decision("explore", None, best_xy, reason=f"nearest frontier ({best_size} cells, "
                                                      f"{best_d:.2f} m)")
+
+
+def _nearest_frontier_by_path(ctx: DecisionContext, fronts: list) -> Decision | None:
+    """The frontier cell nearest to the robot by driving distance: the driving search stops
+    at the first free cell within ``reach_tolerance_cells`` of a frontier cell (frontier cells
+    lie beside unknown space, often inside the inflation of a wall), and the target is the
+    frontier cell nearest to it. None when no frontier can be driven to."""
+    assert ctx.grid is not None
+    shape = ctx.grid.shape
+    cells = np.concatenate([f.cells for f in fronts])
+    owner = np.concatenate([np.full(len(f.cells), k) for k, f in enumerate(fronts)])
+    mask = np.zeros(shape, dtype=bool)
+    mask[cells[:, 0], cells[:, 1]] = True
+    dist = ctx.path_distances(dilate(mask, ctx.reach_tolerance_cells))
+    if dist is None:
+        return None
+    near = dilate(mask, ctx.reach_tolerance_cells) & np.isfinite(dist)
+    if not near.any():
+        return None
+    flat = np.flatnonzero(near)
+    end = flat[int(np.argmin(dist.reshape(-1)[flat]))]
+    er, ec = divmod(int(end), shape[1])
+    k = int(np.argmin(np.hypot(cells[:, 0] - er, cells[:, 1] - ec)))
+    xy = ctx.grid.cells_to_world(cells[k:k + 1])[0]
+    metres = float(dist[er, ec]) + float(np.hypot(cells[k, 0] - er, cells[k, 1] - ec)
+                                         ) * ctx.grid.resolution
+    return Decision("explore", None, (float(xy[0]), float(xy[1])),
+                    reason=f"nearest frontier ({fronts[int(owner[k])].size} cells, "
+                           f"{metres:.2f} m to drive)")
 
 
 def explore_largest_frontier(ctx: DecisionContext) -> Decision:

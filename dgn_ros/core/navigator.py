@@ -31,16 +31,18 @@ from dgn_ros.core.actions import apply_action, compile_actions, path_to_poses
 from dgn_ros.core.astar import astar
 from dgn_ros.core.config import DGNConfig
 from dgn_ros.core.decision import (Decision, DecisionContext, DecisionRule, GoalDescription,
-                                   make_rule)
+                                   make_rule, preempting_goal)
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
 from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph
 from dgn_ros.core.matching import KeypointMatcher, MutualNearestNeighbourMatcher
 from dgn_ros.core.observation import InstanceObservation
-from dgn_ros.core.occupancy import OccupancyGrid, reachable_from
+from dgn_ros.core.occupancy import OccupancyGrid, path_distances, reachable_from
 from dgn_ros.core.vocabulary import coco_to_thor
 
 
 _MOVES = frozenset({"MoveAhead", "MoveLeft", "MoveRight", "MoveBack"})
+#: moves in a row that hit something unseen before the navigator gives up the target
+_MAX_BUMPS = 3
 
 
 @dataclass
@@ -65,6 +67,7 @@ class _StepState:
     last_pose: tuple[float, float, float] | None = None
     scan_turns: int = 0   # RotateLeft actions of a look-around scan still to come
     steps: int = 0        # actions returned since set_goal
+    bumps: int = 0        # moves in a row that left the robot where it stood
 
 
 class Navigator:
@@ -92,6 +95,7 @@ class Navigator:
         self._blocked_cache: tuple[OccupancyGrid, tuple, np.ndarray] | None = None
         self.excluded: set[int] = set()
         self.explored_xy: list[tuple[float, float]] = []
+        self.travelled_xy: list[tuple[float, float]] = []
         self._state = _StepState()
         self._at_goal_approach = False
         self._episode += 1
@@ -181,6 +185,15 @@ class Navigator:
     # ---- decision + planning --------------------------------------------------------------
 
     def decide(self, robot_pose: Sequence[float]) -> Decision:
+        """The decision rule's choice from ``robot_pose`` (Sec. III-B)."""
+        return self.rule.decide(self._context(robot_pose))
+
+    def goal_in_sight(self, robot_pose: Sequence[float]) -> Decision | None:
+        """The goal decision that would cut the current plan short (a confirmed goal, or the
+        best guess once the budget is nearly spent), without running the whole rule."""
+        return preempting_goal(self._context(robot_pose))
+
+    def _context(self, robot_pose: Sequence[float]) -> DecisionContext:
         if self.goal is None:
             raise RuntimeError("set_goal() must be called before decide()")
         xy = (float(robot_pose[0]), float(robot_pose[1]))
@@ -190,14 +203,24 @@ class Navigator:
                 return None
             return reachable_from(self._blocked(xy), self.grid.world_to_cell(*xy))
 
-        ctx = DecisionContext(self.ikg, self.goal, self.prior, xy, self.grid,
-                              self.cfg.decision, self.matcher, self._at_goal_approach,
-                              frozenset(self.excluded), tuple(self.explored_xy), reachable,
-                              max(self.cfg.planning.robot_radius_m, self.grid.resolution)
-                              / self.grid.resolution if self.grid is not None else 2.0,
-                              None if self.max_steps is None
-                              else self.max_steps - self._state.steps)
-        return self.rule.decide(ctx)
+        def driving_distances(ends: np.ndarray) -> np.ndarray | None:
+            if self.grid is None:
+                return None
+            cell = self.grid.world_to_cell(*xy)
+            if not self.grid.in_bounds(*cell):
+                return None
+            return path_distances(self._blocked(xy), cell, ends) * self.grid.resolution
+
+        return DecisionContext(self.ikg, self.goal, self.prior, xy, self.grid,
+                               self.cfg.decision, self.matcher, self._at_goal_approach,
+                               frozenset(self.excluded), tuple(self.explored_xy), reachable,
+                               max(self.cfg.planning.robot_radius_m, self.grid.resolution)
+                               / self.grid.resolution if self.grid is not None else 2.0,
+                               steps_left=None if self.max_steps is None
+                               else self.max_steps - self._state.steps,
+                               path_distances=driving_distances
+                               if self.cfg.decision.frontier_distance == "driving" else None,
+                               travelled_xy=tuple(self.travelled_xy))
 
     def _blocked(self, around_xy: tuple[float, float] | None = None) -> np.ndarray:
         """Cells the robot may not enter: obstacles inflated by the robot radius.
@@ -294,11 +317,20 @@ class Navigator:
         st = self._state
         p = self.cfg.planning
         pose = (float(robot_pose[0]), float(robot_pose[1]), float(robot_pose[2]))
+        last = self.travelled_xy[-1] if self.travelled_xy else None
+        if last is None or math.hypot(pose[0] - last[0], pose[1] - last[1]) >= p.move_step_m:
+            self.travelled_xy.append((pose[0], pose[1]))
         if st.last_action in _MOVES and st.last_pose is not None and math.hypot(
                 pose[0] - st.last_pose[0], pose[1] - st.last_pose[1]) < 0.25 * p.move_step_m:
             self._mark_bump(st.last_pose, st.last_action)
+            st.bumps += 1
+            if st.bumps >= _MAX_BUMPS and st.plan is not None:
+                self._abandon(st.plan, pose)
+                st.plan, st.queue, st.bumps = None, [], 0
+        elif st.last_action in _MOVES:
+            st.bumps = 0
         if st.scan_turns > 0:
-            if self.decide(pose).is_goal:
+            if self.goal_in_sight(pose) is not None:
                 st.scan_turns = 0  # the goal is in sight: go for it
             else:
                 st.scan_turns -= 1
@@ -310,7 +342,7 @@ class Navigator:
             dyaw = abs(math.atan2(math.sin(pose[2] - ex[2]), math.cos(pose[2] - ex[2])))
             replan = off > 0.5 * p.move_step_m or dyaw > math.radians(10)
         if not replan and st.plan is not None:
-            if not st.plan.decision.is_goal and self._goal_now_visible(pose):
+            if not st.plan.decision.is_goal and self.goal_in_sight(pose) is not None:
                 replan = True
             elif self._path_blocked(st.plan, pose[:2]):
                 replan = True
@@ -360,10 +392,6 @@ class Navigator:
         st.last_action, st.last_pose = "RotateLeft", pose
         return "RotateLeft"
 
-    def _goal_now_visible(self, pose: tuple[float, float, float]) -> bool:
-        d = self.decide(pose)
-        return d.is_goal
-
     def _reached(self, plan: PlannedPath, closest: bool = False) -> None:
         """Bookkeeping when a plan's last action was issued (or it needed none).
 
@@ -388,6 +416,27 @@ class Navigator:
                     self._at_goal_approach = True
             else:
                 self.ikg.mark_visited(dec.node_id)
+
+    def _abandon(self, plan: PlannedPath, pose: tuple[float, float, float]) -> None:
+        """Give up a target the robot keeps bumping on the way to: the grid cannot show the
+        obstacle (the bump marks beside the path leave A* a diagonal gap that the compiled
+        MoveAhead does not take), so re-planning sends the same move into it until the step
+        budget is spent. An exploration target counts as explored, another instance as
+        unreachable; the goal counts as reached when the robot is within
+        ``max_approach_radius_m`` of it (no nearer point can be driven to), else unreachable."""
+        dec = plan.decision
+        if dec.kind == "explore":
+            self.explored_xy.append(dec.target_xy if dec.target_xy is not None else plan.goal_xy)
+        elif dec.node_id is not None:
+            near = False
+            if dec.is_goal and dec.node_id in self.ikg.graph:
+                pos = self.ikg.node(dec.node_id)["position"]
+                near = math.hypot(pose[0] - float(pos[0]), pose[1] - float(pos[1])
+                                  ) <= self.cfg.planning.max_approach_radius_m
+            if near:
+                self._at_goal_approach = True
+            else:
+                self.excluded.add(dec.node_id)
 
     def _emit(self, pose: tuple[float, float, float]) -> str:
         st = self._state

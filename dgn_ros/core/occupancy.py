@@ -58,6 +58,40 @@ def reachable_from(blocked: np.ndarray, cell: tuple[int, int]) -> np.ndarray | N
     return labels == labels[r, c]
 
 
+def path_distances(blocked: np.ndarray, cell: tuple[int, int],
+                   ends: np.ndarray | None = None) -> np.ndarray:
+    """Driving distance (in cells) from ``cell`` to every cell through unblocked cells, inf
+    where none leads; the start may lie in a blocked cell (as in :func:`~dgn_ros.core.astar.
+    astar`, a robot that drifted into an inflated obstacle can leave it).
+
+    8-connected with diagonal steps of sqrt(2) (scikit-image's minimum-cost-path search; unlike
+    A* it may cut the corner of a blocked cell, so a distance can be short by a fraction of a
+    cell per corner). With
+    ``ends`` (a boolean mask) the search stops at the first end cell it settles, so only the
+    cells nearer than the nearest end are final: what "the nearest frontier" needs, at a
+    fraction of the full search's cost. Raises ValueError for a start off the grid.
+    """
+    from skimage.graph import MCP_Geometric
+
+    blocked = np.asarray(blocked, dtype=bool)
+    r, c = int(cell[0]), int(cell[1])
+    if not (0 <= r < blocked.shape[0] and 0 <= c < blocked.shape[1]):
+        raise ValueError(f"start cell {cell} is outside the {blocked.shape} grid")
+    costs = np.where(blocked, np.inf, 1.0)
+    costs[r, c] = 1.0
+    mcp = MCP_Geometric(costs, fully_connected=True)
+    end_cells = None
+    if ends is not None:
+        end_cells = np.argwhere(np.asarray(ends, dtype=bool) & ~blocked)
+        if len(end_cells) == 0:
+            out = np.full(blocked.shape, np.inf)
+            out[r, c] = 0.0
+            return out
+    dist, _ = mcp.find_costs([(r, c)], None if end_cells is None else end_cells.tolist(),
+                             find_all_ends=end_cells is None)
+    return np.asarray(dist, dtype=np.float64)
+
+
 def dilate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
     """Binary dilation of ``mask`` by a disk (shifted ORs; no scipy needed)."""
     mask = np.asarray(mask, dtype=bool)

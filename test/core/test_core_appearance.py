@@ -209,7 +209,9 @@ def test_the_navigator_counts_its_decisions_against_the_budget():
     from dgn_ros.core.ekg import ExternalKnowledgeGraph
     from dgn_ros.core.navigator import Navigator
 
-    nav = Navigator(load_config(), ExternalKnowledgeGraph.load())
+    # no look-around scan: with nothing in view and no map, each step runs the rule
+    nav = Navigator(load_config(overrides={"navigator.scan_at_start": False}),
+                    ExternalKnowledgeGraph.load())
     seen = []
     rule = nav.rule
 

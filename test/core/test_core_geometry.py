@@ -164,3 +164,45 @@ def test_reachable_from_is_what_astar_can_reach():
                 assert (path is not None) == bool(reach[r, c]), (start, (r, c))
     assert reachable_from(np.ones((3, 3), bool), (1, 1)) is None
     assert reachable_from(np.zeros((3, 3), bool), (5, 1)) is None
+
+
+def test_path_distances_go_round_walls_and_stop_at_the_nearest_end():
+    from dgn_ros.core.occupancy import path_distances
+
+    blocked = np.zeros((5, 7), bool)
+    blocked[0:4, 3] = True                      # a wall with a gap at the bottom row
+    d = path_distances(blocked, (0, 0))
+    assert d[0, 2] == pytest.approx(2.0) and np.isinf(d[0, 3])
+    # round the wall's foot: never shorter than the straight line, never longer than A*
+    astar_cost = astar(blocked, (0, 0), (0, 6))[1]
+    assert math.hypot(0, 6) < d[0, 6] <= astar_cost + 1e-9
+    assert d[0, 6] >= astar_cost - 2.0          # corner cutting costs at most a fraction
+    ends = np.zeros_like(blocked)
+    ends[0, 6] = ends[4, 0] = True
+    near = path_distances(blocked, (0, 0), ends)
+    assert near[4, 0] == pytest.approx(4.0) and np.isinf(near[0, 6])  # stopped at the first
+    # a start inside an inflated obstacle still leaves it; an end that is blocked is no end
+    blocked[0, 0] = True
+    assert path_distances(blocked, (0, 0))[0, 2] == pytest.approx(2.0)
+    only_blocked = np.zeros_like(blocked)
+    only_blocked[1, 3] = True
+    assert np.isinf(path_distances(blocked, (0, 0), only_blocked)).sum() == blocked.size - 1
+    with pytest.raises(ValueError, match="outside"):
+        path_distances(blocked, (9, 0))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000))
+def test_path_distances_match_dijkstra_within_corner_cuts(seed):
+    from dgn_ros.core.occupancy import path_distances
+
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((9, 11)) < 0.25
+    start, goal = (0, 0), (8, 10)
+    blocked[start] = blocked[goal] = False
+    exact = _dijkstra_cost(blocked, start, goal)
+    d = path_distances(blocked, start)[goal]
+    if math.isinf(exact):
+        return  # corner cuts may join what A* keeps apart; nothing to compare
+    octile = 10 - 8 + 8 * math.sqrt(2)           # no way is shorter than the open grid's
+    assert octile - 1e-9 <= d <= exact + 1e-9

@@ -280,6 +280,85 @@ def _run_with_camera(nav, objs, steps=60, view=3.0, hfov_deg=90.0):
     return pose, actions
 
 
+def test_a_target_behind_an_obstacle_the_map_cannot_show_is_given_up(ekg):
+    """Bumps the grid cannot record (here: the bump marks are dropped, as when A* finds a
+    diagonal gap beside them) used to send the same MoveAhead into the obstacle until the
+    step budget was spent; after three bumps in a row the target is given up."""
+    pillow = [("Pillow", (3.0, 0.0, 0.6))]
+    nav = _room_navigator(ekg, **{"navigator.scan_at_start": False})
+    nav._mark_bump = lambda pose, action: None
+    pose, bumps, run = (0.0, 0.0, 0.0), {}, (None, 0)   # most bumps in a row per target
+    for t in range(60):
+        _sense(nav.grid, pose, 3.0)
+        a = nav.step([ob(c, p) for c, p in pillow], None, None, None, pose, stamp=float(t))
+        if a == "Done":
+            break
+        new = apply_action(pose, a)
+        if new[0] > 0.3:                 # an invisible wall at x = 0.3
+            target = nav._state.plan.decision.target_xy
+            run = (target, run[1] + 1 if run[0] == target else 1)
+            bumps[target] = max(bumps.get(target, 0), run[1])
+        else:
+            pose = new
+            if a.startswith("Move"):
+                run = (None, 0)
+    pillow_node = nav.ikg.nodes_of("Pillow")[0]
+    pillow_xy = tuple(float(v) for v in nav.ikg.node(pillow_node)["position"][:2])
+    # three bumps on the way to the pillow, then never again; other targets beyond the wall
+    # are given up alike. 3 m away, the pillow is unreachable, not reached
+    assert bumps[pillow_xy] == 3 and max(bumps.values()) <= 3
+    assert pillow_node in nav.excluded and not nav._at_goal_approach
+
+
+def test_a_mapped_room_is_searched_from_close_by_before_giving_up(ekg):
+    """The whole room is mapped from the start (no frontier), but the pillow is seen only
+    from within 1 m (a small object, a few pixels from across the room). The robot used to
+    say Done at once; the coverage search drives it where it has not been until it sees the
+    pillow."""
+    pillow = [("Pillow", (-3.0, 3.0, 0.6))]
+
+    def run(nav, steps=300):
+        pose = (0.0, 0.0, 0.0)
+        _sense(nav.grid, pose, 12.0)     # the whole room, once
+        for t in range(steps):
+            vis = [ob(c, p) for c, p in pillow
+                   if math.hypot(p[0] - pose[0], p[1] - pose[1]) < 1.0]
+            if nav.step(vis, None, None, None, pose, stamp=float(t)) == "Done":
+                return pose, t
+            a = nav._state.last_action
+            pose = apply_action(pose, a)
+        return pose, steps
+
+    pose, t = run(_room_navigator(ekg, **{"decision.coverage_radius_m": 0.0}))
+    assert t < 30 and math.hypot(pose[0] + 3.0, pose[1] - 3.0) > 3.0       # gave up at once
+    nav = _room_navigator(ekg)
+    pose, t = run(nav)
+    assert t < 300 and math.hypot(pose[0] + 3.0, pose[1] - 3.0) <= 1.0      # found it
+    assert len(nav.travelled_xy) > 5
+
+
+def test_cover_unvisited_picks_the_nearest_place_not_yet_passed():
+    from dgn_ros.core.decision import cover_unvisited
+
+    grid = OccupancyGrid(0.1, (0.0, 0.0), (20, 60))      # a mapped 6 m x 2 m corridor
+    xs, ys = np.meshgrid(np.arange(0.05, 6.0, 0.05), np.arange(0.05, 2.0, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    ikg = InternalKnowledgeGraph(CATS)
+
+    def decide(travelled, radius=1.5, robot=(0.5, 1.0)):
+        ctx = DecisionContext(ikg, GoalDescription("Pillow"), lambda c: 0.0, robot, grid,
+                              DecisionConfig(coverage_radius_m=radius),
+                              MutualNearestNeighbourMatcher(), travelled_xy=tuple(travelled))
+        return cover_unvisited(ctx)
+
+    d = decide([(0.5, 1.0), (1.5, 1.0)])
+    x, y = d.target_xy                    # a corner cell just beyond 1.5 m of (1.5, 1.0)
+    assert d.kind == "explore" and 1.5 < math.hypot(x - 1.5, y - 1.0) < 1.6 and x < 3.0
+    assert "not yet passed within 1.5 m" in d.reason
+    assert decide([(x, 1.0) for x in np.arange(0.5, 6.0, 0.5)]).kind == "none"  # all covered
+    assert decide([(0.5, 1.0)], radius=0.0).kind == "none"              # off
+
+
 def test_scan_at_start_finds_a_goal_behind_the_robot(ekg):
     behind = [("Pillow", (-2.0, 0.0, 0.6))]
     nav = _room_navigator(ekg)  # scan_at_start is the default
@@ -326,6 +405,50 @@ def test_exploration_skips_frontiers_the_robot_cannot_reach(shipped_ekg):
                                                               grid.world_to_cell(*robot)))
     d = explore_nearest_frontier(seeing)
     assert d.kind == "explore" and d.target_xy[0] < -2.5      # the reachable west edge
+
+
+def test_the_nearest_frontier_is_the_nearest_to_drive_to(shipped_ekg):
+    from dgn_ros.core.decision import explore_nearest_frontier
+    from dgn_ros.core.occupancy import path_distances, reachable_from
+
+    # a closed corridor y in [-2, 3.5]; unknown beyond x = 1.95 (east) and x = -2.95 (west).
+    # A wall at x = 1 leaves a gap at its top only: the east frontier is 1.95 m away in a
+    # straight line and about 5 m to drive, the west one 2.95 m either way
+    grid = OccupancyGrid(0.1, (-4.0, -3.0), (70, 80))
+    xs, ys = np.meshgrid(np.arange(-2.95, 1.95, 0.05), np.arange(-1.95, 3.45, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    wall = np.stack([np.full(50, 1.0), np.linspace(-1.95, 2.9, 50)], 1)
+    sides = np.concatenate([np.stack([np.linspace(-2.95, 1.95, 99), np.full(99, y)], 1)
+                            for y in (-1.95, 3.45)])
+    for _ in range(5):
+        grid.mark_obstacles(np.concatenate([wall, sides]))
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    robot = (0.0, 0.0)
+    cell = grid.world_to_cell(*robot)
+    blocked = grid.occupied()
+    common = dict(reachable=lambda: reachable_from(blocked, cell))
+    straight = DecisionContext(ikg, GoalDescription("Pillow"), lambda c: 0.0, robot, grid,
+                               DecisionConfig(), MutualNearestNeighbourMatcher(), **common)
+    assert explore_nearest_frontier(straight).target_xy[0] > 1.5      # east, behind the wall
+    driving = DecisionContext(
+        ikg, GoalDescription("Pillow"), lambda c: 0.0, robot, grid, DecisionConfig(),
+        MutualNearestNeighbourMatcher(), **common,
+        path_distances=lambda ends: path_distances(blocked, cell, ends) * grid.resolution)
+    d = explore_nearest_frontier(driving)
+    assert d.kind == "explore" and d.target_xy[0] < -2.5              # west, the open way
+    assert "3.00 m to drive" in d.reason
+    # the navigator measures driving distances only when decision.frontier_distance says so
+    for choice, wired in (("straight", False), ("driving", True)):
+        nav = Navigator(load_config(overrides={"decision.frontier_distance": choice}),
+                        shipped_ekg)
+        nav.set_goal(GoalDescription("Pillow"))
+        nav.grid = grid
+        ctx = nav._context((0.0, 0.0, 0.0))
+        assert (ctx.path_distances is not None) == wired
+        if wired:
+            assert explore_nearest_frontier(ctx).target_xy[0] < -2.5
+    with pytest.raises(Exception, match="frontier_distance"):
+        load_config(overrides={"decision.frontier_distance": "diagonal"})
 
 
 def test_resumed_ikg_makes_a_remembered_goal_a_candidate_at_once(ekg):
