@@ -44,6 +44,8 @@ grid:                             # 2-D occupancy grid from depth + pose
 decision:                         # Sec. III-B
   rule: priority                  # priority (Eq. 5) | fallback (authors' chain)
   tau: 0.1
+  goal_term_weight: 3.0           # weight of g_target in Eq. 5: unconfirmed goal-category instances first
+  distance_preference: farther    # g_dis of Eq. 5: farther (the paper) | nearer
   success_radius_m: 1.0
   goal_min_match_degree: 0.2
   goal_min_matches: 8

@@ -126,6 +126,15 @@ class DecisionConfig:
     rule: Literal["priority", "fallback"] = "priority"
     #: Candidate threshold: {v_i | P(c_i | c_target) > tau}.
     tau: float = field(default=0.1, metadata=value_range(0.0, 1.0, hi_open=True))
+    #: Weight of g_target in Eq. 5 (the paper leaves its scale open). At 1 a far correlated
+    #: object (g_dis + P up to 2) can outrank a goal-category instance the goal test has not
+    #: confirmed yet, and the robot came back to it later (dev SR 77.1 at 1, 78.8 at 3); at 3
+    #: the goal-category instances are looked at first.
+    goal_term_weight: float = field(default=3.0, metadata=value_range(0.0))
+    #: g_dis of Eq. 5: "farther" (the paper: d_i / max d, "encouraging exploration of
+    #: farther areas") or "nearer" (1 - d_i / max d). Nearer saved no metres on dev (SPL 42.8
+    #: either way, SR 78.0 against 78.8), so the paper's term stays.
+    distance_preference: Literal["farther", "nearer"] = "farther"
     #: Done when the matched goal instance is within this distance of the robot.
     success_radius_m: float = field(default=1.0, metadata=value_range(0.0, lo_open=True))
     #: A goal-category instance is the goal when its keypoint match degree reaches this

@@ -418,8 +418,10 @@ class PriorityRule:
         if not cand:
             return _explore_or_best_guess(ctx, matches, explore_nearest_frontier)
         same = np.array([n in matches for n in cand])
-        gt = g_target(same, np.array(degs))
+        gt = ctx.cfg.goal_term_weight * g_target(same, np.array(degs))
         gd = g_dis(np.array([_dist(ctx, n) for n in cand]))
+        if ctx.cfg.distance_preference == "nearer":
+            gd = 1.0 - gd
         pr = priority(gt, np.array(fres), gd, np.array(probs))
         best = int(np.argmax(pr))
         nid = cand[best]

@@ -171,6 +171,31 @@ def test_crafted_scene_priority_picks_known_instance(shipped_ekg):
     assert PriorityRule().decide(_ctx(ikg, goal, prior)).kind == "none"  # no map to explore
 
 
+def test_eq5_weights_goal_candidates_and_distance_preference(shipped_ekg):
+    rng = np.random.default_rng(7)
+    goal_desc = rng.normal(size=(40, 16)).astype(np.float32)
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    # a pillow 1 m away that does not match the goal image (unconfirmed), a bed 4 m away
+    ikg.add_observations([ob("Pillow", (1, 0, 0.6), rng.normal(size=(40, 16)).astype(np.float32)),
+                          ob("Bed", (0, 4, 0.3))])
+    goal = GoalDescription("Pillow", np.zeros((40, 2)), goal_desc)
+    prior = lambda c: shipped_ekg.prob(c, "Pillow")
+    # weight 1: the far bed (g_dis 1 + P .21) outranks the unconfirmed pillow (~.5 + .25 + P)
+    d = PriorityRule().decide(_ctx(ikg, goal, prior, goal_term_weight=1.0))
+    assert d.node_id == 1 and not d.is_goal
+    d = PriorityRule().decide(_ctx(ikg, goal, prior, goal_term_weight=3.0))
+    assert d.node_id == 0 and not d.is_goal and d.terms["g_target"] > 1.5   # look closer first
+    # g_dis: the paper prefers farther instances; "nearer" turns it round
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    ikg.add_observations([ob("Sofa", (2, 0, 0.4)), ob("Bed", (0, 4, 0.3))])
+    goal = GoalDescription("Pillow")
+    assert PriorityRule().decide(_ctx(ikg, goal, prior)).node_id == 1
+    d = PriorityRule().decide(_ctx(ikg, goal, prior, distance_preference="nearer"))
+    assert d.node_id == 0 and d.terms["g_dis"] == pytest.approx(0.5)
+    with pytest.raises(Exception, match="distance_preference"):
+        load_config(overrides={"decision.distance_preference": "sideways"})
+
+
 def test_goal_match_needs_keypoints_and_gives_done(shipped_ekg):
     rng = np.random.default_rng(5)
     goal_desc = rng.normal(size=(40, 16)).astype(np.float32)
