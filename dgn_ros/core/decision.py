@@ -27,12 +27,14 @@ Both rules share the goal test and the exploration fallback:
   with neither (a category-only goal) any goal-category node matches. A matched goal always
   wins; the decision is ``done`` once the robot is within ``success_radius_m`` of it (or the
   navigator reports it stands at its approach point). Unmatched goal-category nodes stay
-  candidates (g_target = (1 + m) / 2): the robot goes to look at them closer;
+  candidates (g_target = ``goal_term_weight`` * (1 + m) / 2): the robot goes to look at them
+  closer, before the correlated objects;
 * with no candidate the robot explores the *nearest frontier* (free cells bordering unknown
   space, clusters of at least ``min_frontier_cells``), target = the frontier cell nearest to
-  the robot; with no frontier either, the best unmatched goal-category node (highest m, then
-  nearest) is taken as the goal - a best guess rather than giving up - and without one the
-  decision is ``none``. The best guess also comes before exploring once the goal's step budget
+  the robot; with no frontier either, the nearest place the robot has not passed within
+  ``coverage_radius_m`` (small objects are seen only from close by); with none left, the best
+  unmatched goal-category node (highest m, then nearest) is taken as the goal - a best guess
+  rather than giving up - and without one the decision is ``none``. The best guess also comes before exploring once the goal's step budget
   is nearly spent (``guess_reserve_steps`` decisions left): a true goal instance whose view
   failed a test is better than a budget that runs out.
 """
@@ -231,7 +233,7 @@ def _explore_or_best_guess(ctx: DecisionContext, matches: dict[int, tuple[float,
 def cover_unvisited(ctx: DecisionContext) -> Decision:
     """With no frontier left, the nearest reachable free cell farther than
     ``coverage_radius_m`` from everywhere the robot has been (and from every exploration
-    target it gave up on): a fully mapped room still hides what is too small to be detected
+    target it reached or gave up on): a fully mapped room still hides what is too small to be detected
     from across it, and the robot used to say Done there with half its budget left. Each
     target reached covers its surroundings, so the search ends once every reachable cell is
     within the radius of the robot's path."""
@@ -331,10 +333,11 @@ def _nearest_frontier_by_path(ctx: DecisionContext, fronts: list) -> Decision | 
     owner = np.concatenate([np.full(len(f.cells), k) for k, f in enumerate(fronts)])
     mask = np.zeros(shape, dtype=bool)
     mask[cells[:, 0], cells[:, 1]] = True
-    dist = ctx.path_distances(dilate(mask, ctx.reach_tolerance_cells))
+    ends = dilate(mask, ctx.reach_tolerance_cells)
+    dist = ctx.path_distances(ends)
     if dist is None:
         return None
-    near = dilate(mask, ctx.reach_tolerance_cells) & np.isfinite(dist)
+    near = ends & np.isfinite(dist)
     if not near.any():
         return None
     flat = np.flatnonzero(near)

@@ -64,12 +64,12 @@ def path_distances(blocked: np.ndarray, cell: tuple[int, int],
     where none leads; the start may lie in a blocked cell (as in :func:`~dgn_ros.core.astar.
     astar`, a robot that drifted into an inflated obstacle can leave it).
 
-    8-connected with diagonal steps of sqrt(2) (scikit-image's minimum-cost-path search; unlike
-    A* it may cut the corner of a blocked cell, so a distance can be short by a fraction of a
-    cell per corner). With
-    ``ends`` (a boolean mask) the search stops at the first end cell it settles, so only the
-    cells nearer than the nearest end are final: what "the nearest frontier" needs, at a
-    fraction of the full search's cost. Raises ValueError for a start off the grid.
+    8-connected with diagonal steps of sqrt(2) (scikit-image's minimum-cost-path search).
+    Unlike A* it may step diagonally between two blocked cells, so a distance is never longer
+    than A*'s and can be shorter where a wall of cells has diagonal gaps. With ``ends`` (a
+    boolean mask) the search stops at the first end cell it settles, so only the cells nearer
+    than the nearest end are final: what "the nearest frontier" needs, at a fraction of the
+    full search's cost. Raises ValueError for a start off the grid.
     """
     from skimage.graph import MCP_Geometric
 
