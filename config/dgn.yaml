@@ -62,6 +62,7 @@ planning:                         # Sec. III-C
   robot_radius_m: 0.2
   approach_radius_m: 0.8
   max_approach_radius_m: 2.0
+  narrow_passage_radius_m: 0.1     # nothing left to go to: inflate by this instead (a doorway narrowed shut)
   unknown_is_blocked: false
   move_step_m: 0.25
   rotate_step_deg: 90.0

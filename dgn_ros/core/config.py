@@ -178,6 +178,10 @@ class PlanningConfig:
     approach_radius_m: float = field(default=0.8, metadata=value_range(0.0, lo_open=True))
     #: When nothing is free within the approach radius, widen it up to this.
     max_approach_radius_m: float = field(default=2.0, metadata=value_range(0.0, lo_open=True))
+    #: Once nothing is left to go to, obstacles are inflated by this instead of
+    #: robot_radius_m for the rest of the goal: the map's noise can narrow a doorway the robot
+    #: has driven through until it seals the rest of the house off (>= robot_radius_m: off).
+    narrow_passage_radius_m: float = field(default=0.1, metadata=value_range(0.0, 5.0))
     #: Treat never-observed cells as blocked (pessimistic) instead of free (optimistic).
     unknown_is_blocked: bool = False
     move_step_m: float = field(default=0.25, metadata=value_range(0.01, 5.0))

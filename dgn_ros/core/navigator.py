@@ -98,6 +98,7 @@ class Navigator:
         self.travelled_xy: list[tuple[float, float]] = []
         self._state = _StepState()
         self._at_goal_approach = False
+        self._narrow = False   # planning with narrow_passage_radius_m (see _step)
         self._episode += 1
         rng = np.random.default_rng([self.cfg.decision.random_seed, self._episode])
         self._random_prior = dict(zip(self.ekg.categories, rng.random(len(self.ekg.categories))))
@@ -129,6 +130,7 @@ class Navigator:
                                     goal.surround)
         self._state = _StepState()
         self._at_goal_approach = False
+        self._narrow = False
         if self.cfg.navigator.scan_at_start:
             self._state.scan_turns = self._full_circle_turns() - 1
 
@@ -235,7 +237,7 @@ class Navigator:
         assert self.grid is not None
         # one step asks for this up to four times (path check, frontier reachability, A*):
         # the map has not changed in between unless its version moved
-        key = (self.grid.version, None if around_xy is None else
+        key = (self.grid.version, self._inflation_m(), None if around_xy is None else
                (float(around_xy[0]), float(around_xy[1])))
         cached = self._blocked_cache
         if cached is not None and cached[0] is self.grid and cached[1] == key:
@@ -245,18 +247,24 @@ class Navigator:
         self._blocked_cache = (self.grid, key, blocked)
         return blocked
 
+    def _inflation_m(self) -> float:
+        p = self.cfg.planning
+        return min(p.robot_radius_m, p.narrow_passage_radius_m) if self._narrow \
+            else p.robot_radius_m
+
     def _compute_blocked(self, around_xy: tuple[float, float] | None) -> np.ndarray:
         p = self.cfg.planning
-        blocked = self.grid.inflated(p.robot_radius_m, p.unknown_is_blocked)
+        radius = self._inflation_m()
+        blocked = self.grid.inflated(radius, p.unknown_is_blocked)
         if around_xy is not None:
             res = self.grid.resolution
             r, c = self.grid.world_to_cell(float(around_xy[0]), float(around_xy[1]))
-            k = int(math.ceil((p.robot_radius_m + res) / res))
+            k = int(math.ceil((radius + res) / res))
             r0, r1 = max(r - k, 0), min(r + k + 1, blocked.shape[0])
             c0, c1 = max(c - k, 0), min(c + k + 1, blocked.shape[1])
             if r0 < r1 and c0 < c1:
                 rr, cc = np.mgrid[r0:r1, c0:c1]
-                near = np.hypot(rr - r, cc - c) * res <= p.robot_radius_m + res
+                near = np.hypot(rr - r, cc - c) * res <= radius + res
                 occ = self.grid.occupied()[r0:r1, c0:c1]
                 blocked[r0:r1, c0:c1] &= ~(near & ~occ)
         return blocked
@@ -360,6 +368,12 @@ class Navigator:
                 st.plan, st.queue = None, []
                 return "Done"
             if decision.kind == "none":
+                if (not self._narrow and self.grid is not None
+                        and p.narrow_passage_radius_m < p.robot_radius_m):
+                    # nothing reachable at the robot's radius: the map may have narrowed a
+                    # doorway shut; plan with the thinner inflation for the rest of the goal
+                    self._narrow = True
+                    continue
                 break
             plan = self.plan(pose, decision)
             if plan is None:  # unreachable: never pick it again

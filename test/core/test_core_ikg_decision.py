@@ -384,6 +384,32 @@ def test_cover_unvisited_picks_the_nearest_place_not_yet_passed():
     assert decide([(0.5, 1.0)], radius=0.0).kind == "none"              # off
 
 
+def test_a_doorway_the_inflation_seals_is_planned_through_once_nothing_else_is_left(ekg):
+    """A wall at x = 1 with a 0.4 m doorway: inflated by the robot's 0.2 m the doorway is
+    shut and the unknown beyond x = 1.9 unreachable, so the robot used to give up; with
+    nothing else left it plans with narrow_passage_radius_m (0.1 m) and goes through."""
+    def navigator(**over):   # no coverage search: the room itself counts as seen
+        nav = _room_navigator(ekg, **{"navigator.scan_at_start": False,
+                                      "decision.coverage_radius_m": 0.0, **over})
+        grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 40))
+        xs, ys = np.meshgrid(np.arange(-1.95, 1.95, 0.05), np.arange(-1.95, 1.95, 0.05))
+        grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+        wall = [(1.05, y) for y in np.arange(-1.95, 1.95, 0.05) if abs(y) > 0.2]
+        box = [(x, y) for x in np.arange(-1.95, 1.0, 0.05) for y in (-1.95, 1.95)] + \
+              [(-1.95, y) for y in np.arange(-1.95, 1.95, 0.05)]
+        for _ in range(5):
+            grid.mark_obstacles(np.array(wall + box))
+        nav.grid = grid
+        return nav
+
+    nav = navigator()
+    assert nav.step([], None, None, None, (0.0, 0.0, 0.0)) != "RotateLeft"
+    assert nav._narrow and nav._state.plan.decision.target_xy[0] > 1.0   # through the door
+    off = navigator(**{"planning.narrow_passage_radius_m": 0.2})
+    assert off.step([], None, None, None, (0.0, 0.0, 0.0)) == "RotateLeft"   # nothing to do
+    assert not off._narrow and off._state.plan is None
+
+
 def test_scan_at_start_finds_a_goal_behind_the_robot(ekg):
     behind = [("Pillow", (-2.0, 0.0, 0.6))]
     nav = _room_navigator(ekg)  # scan_at_start is the default
