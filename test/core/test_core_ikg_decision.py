@@ -431,20 +431,28 @@ def test_scan_at_start_finds_a_goal_behind_the_robot(ekg):
     assert actions[:2] != ["RotateLeft", "RotateLeft"]
 
 
+def _walled_corridor(y_max, wall_y_max, wall_points):
+    """Free floor x in [-2.95, 1.95], y in [-1.95, y_max], closed by walls along its long
+    sides (unknown beyond both ends) and cut by a wall at x = 1 up to ``wall_y_max``."""
+    grid = OccupancyGrid(0.1, (-4.0, -2.0 if y_max < 2.0 else -3.0),
+                         (40 if y_max < 2.0 else 70, 80))
+    xs, ys = np.meshgrid(np.arange(-2.95, 1.95, 0.05), np.arange(-1.95, y_max, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    wall = np.stack([np.full(wall_points, 1.0), np.linspace(-1.95, wall_y_max, wall_points)], 1)
+    sides = np.concatenate([np.stack([np.linspace(-2.95, 1.95, 99), np.full(99, y)], 1)
+                            for y in (-1.95, y_max)])
+    for _ in range(5):
+        grid.mark_obstacles(np.concatenate([wall, sides]))
+    return grid
+
+
 def test_exploration_skips_frontiers_the_robot_cannot_reach(shipped_ekg):
     from dgn_ros.core.decision import explore_nearest_frontier
     from dgn_ros.core.occupancy import reachable_from
 
     # free floor on both sides of a wall at x = 1; unknown beyond x = 1.9 (east, 1 m away
     # behind the wall) and beyond x = -2.9 (west, 2.9 m away, reachable)
-    grid = OccupancyGrid(0.1, (-4.0, -2.0), (40, 80))
-    xs, ys = np.meshgrid(np.arange(-2.95, 1.95, 0.05), np.arange(-1.95, 1.95, 0.05))
-    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
-    wall = np.stack([np.full(80, 1.0), np.linspace(-1.95, 1.95, 80)], 1)
-    sides = np.concatenate([np.stack([np.linspace(-2.95, 1.95, 99), np.full(99, y)], 1)
-                            for y in (-1.95, 1.95)])  # the grid's edges: a closed corridor
-    for _ in range(5):
-        grid.mark_obstacles(np.concatenate([wall, sides]))
+    grid = _walled_corridor(y_max=1.95, wall_y_max=1.95, wall_points=80)
     ikg = InternalKnowledgeGraph(shipped_ekg.categories)
     robot = (0.0, 0.0)
     blind = DecisionContext(ikg, GoalDescription("Pillow"), lambda c: 0.0, robot, grid,
@@ -465,14 +473,7 @@ def test_the_nearest_frontier_is_the_nearest_to_drive_to(shipped_ekg):
     # a closed corridor y in [-2, 3.5]; unknown beyond x = 1.95 (east) and x = -2.95 (west).
     # A wall at x = 1 leaves a gap at its top only: the east frontier is 1.95 m away in a
     # straight line and about 5 m to drive, the west one 2.95 m either way
-    grid = OccupancyGrid(0.1, (-4.0, -3.0), (70, 80))
-    xs, ys = np.meshgrid(np.arange(-2.95, 1.95, 0.05), np.arange(-1.95, 3.45, 0.05))
-    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
-    wall = np.stack([np.full(50, 1.0), np.linspace(-1.95, 2.9, 50)], 1)
-    sides = np.concatenate([np.stack([np.linspace(-2.95, 1.95, 99), np.full(99, y)], 1)
-                            for y in (-1.95, 3.45)])
-    for _ in range(5):
-        grid.mark_obstacles(np.concatenate([wall, sides]))
+    grid = _walled_corridor(y_max=3.45, wall_y_max=2.9, wall_points=50)
     ikg = InternalKnowledgeGraph(shipped_ekg.categories)
     robot = (0.0, 0.0)
     cell = grid.world_to_cell(*robot)
