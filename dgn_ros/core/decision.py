@@ -204,18 +204,22 @@ def preempting_goal(ctx: DecisionContext) -> Decision | None:
     goal = _goal_decision(ctx, matches)
     if goal is not None:
         return goal
-    reserve = ctx.cfg.guess_reserve_steps
-    if reserve > 0 and ctx.steps_left is not None and ctx.steps_left <= reserve:
+    if _budget_nearly_spent(ctx):
         return _goal_decision(ctx, matches, unconfirmed=True)
     return None
+
+
+def _budget_nearly_spent(ctx: DecisionContext) -> bool:
+    """``guess_reserve_steps`` decisions or fewer are left in the goal's step budget."""
+    reserve = ctx.cfg.guess_reserve_steps
+    return reserve > 0 and ctx.steps_left is not None and ctx.steps_left <= reserve
 
 
 def _explore_or_best_guess(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
                            explore: Callable[[DecisionContext], "Decision"]) -> "Decision":
     """Explore; when nothing is left to explore, or the step budget is nearly spent
     (``guess_reserve_steps``), go to the best unconfirmed goal candidate."""
-    reserve = ctx.cfg.guess_reserve_steps
-    if reserve > 0 and ctx.steps_left is not None and ctx.steps_left <= reserve:
+    if _budget_nearly_spent(ctx):
         guess = _goal_decision(ctx, matches, unconfirmed=True)
         if guess is not None:
             return guess
