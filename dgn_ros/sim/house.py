@@ -295,6 +295,15 @@ def _parse_walls(record: Mapping[str, Any], index: int) -> tuple[list[dict], dic
     return parsed, by_id
 
 
+def _is_closed_door(item: Mapping[str, Any], index: int, fname: str) -> bool:
+    """A door whose ``openness`` is 0: ProcTHOR's front door, in the exterior wall, closed
+    and not openable. It stays wall: cut as a hole, it showed the depth camera a strip of the
+    ground outside, whose frontier the robot kept driving to and could never reach. Doorways
+    and frames (openness 1 or none) are open."""
+    openness = item.get("openness")
+    return openness is not None and _number(openness, index, f"{fname}.openness") <= 0.0
+
+
 def _parse_holes(record: Mapping[str, Any], index: int, walls: list[dict],
                  by_id: dict[str, int]) -> dict[int, list[Hole]]:
     holes: dict[int, list[Hole]] = {}
@@ -306,6 +315,8 @@ def _parse_holes(record: Mapping[str, Any], index: int, walls: list[dict],
             wall0 = item.get("wall0")
             if wall0 not in by_id:
                 raise HouseError(index, f"{fname}.wall0", f"unknown wall id {wall0!r}")
+            if key == "doors" and _is_closed_door(item, index, fname):
+                continue
             hp = item.get("holePolygon")
             if not isinstance(hp, list) or len(hp) != 2:
                 raise HouseError(index, f"{fname}.holePolygon", "expected two corner points")

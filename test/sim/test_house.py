@@ -29,9 +29,38 @@ def test_real_single_room_house_parses(assets):
     # Unity (3.6255, 0.8957, 5.5668) -> map (x, z, y)
     np.testing.assert_allclose(fridge.centre, [3.6255499, 5.5668466, 0.8956716], atol=1e-6)
     assert fridge.object_type == "Fridge"
-    # exterior walls are dropped, the door hole is kept on the room wall
+    # exterior walls are dropped; the one door is the closed front door (no hole), the
+    # window holes are kept
     assert all("exterior" not in w.wall_id for w in house.walls)
-    assert sum(len(w.holes) for w in house.walls) >= 1
+    holes = [h for w in house.walls for h in w.holes]
+    assert holes and not any(h.is_door for h in holes)
+
+
+def _door(openness=None):
+    door = {"id": "door|1|2", "wall0": "wall|1|0",
+            "holePolygon": [{"x": 1.0, "y": 0.0, "z": 0}, {"x": 2.0, "y": 2.0, "z": 0}]}
+    if openness is not None:
+        door["openness"] = openness
+    return door
+
+
+@pytest.mark.parametrize("openness, holes", [(None, 1), (1, 1), (0.5, 1), (0, 0)])
+def test_closed_doors_stay_wall(openness, holes):
+    rec = rect_house()
+    rec["doors"] = [_door(openness)]
+    house = parse_house(rec, 0, TEST_ASSETS)
+    cut = [h for w in house.walls for h in w.holes]
+    assert len(cut) == holes
+    if holes:
+        assert cut[0].is_door and cut[0].start == pytest.approx(1.0) and cut[0].end == 2.0
+
+
+def test_bad_door_openness_names_the_field():
+    rec = rect_house()
+    rec["doors"] = [_door("ajar")]
+    with pytest.raises(HouseError) as info:
+        parse_house(rec, 3, TEST_ASSETS)
+    assert info.value.field_name == "doors[0].openness"
 
 
 def test_frame_conventions():
