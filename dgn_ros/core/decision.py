@@ -51,7 +51,7 @@ from dgn_ros.core.appearance import appearance_similarity
 from dgn_ros.core.config import DecisionConfig
 from dgn_ros.core.ikg import InternalKnowledgeGraph
 from dgn_ros.core.matching import KeypointMatcher, match_degree
-from dgn_ros.core.occupancy import OccupancyGrid, dilate
+from dgn_ros.core.occupancy import OccupancyGrid, grow_within
 
 DOOR_CATEGORIES = ("Door", "Doorway", "Doorframe")
 
@@ -107,8 +107,8 @@ class DecisionContext:
     #: exploration targets already reached: frontier cells within visit_radius_m are ignored
     explored_xy: tuple[tuple[float, float], ...] = ()
     #: () -> bool mask over ``grid``: the cells the robot can drive to (None: unknown). Frontier
-    #: cells farther than ``reach_tolerance_cells`` from them are not candidates: choosing
-    #: one would only fail in A* (and each failure used to cost a step and the frontier)
+    #: cells farther than ``reach_tolerance_cells`` from them (or behind an occupied cell) are
+    #: not candidates: choosing one would only fail in A* (each failure cost a step)
     reachable: Callable[[], np.ndarray | None] | None = None
     reach_tolerance_cells: float = 2.0
     #: (ends mask) -> driving distances in metres from the robot over ``grid``, final at least
@@ -277,7 +277,7 @@ def _frontiers(ctx: DecisionContext) -> list:
     fronts = ctx.grid.frontiers(ctx.cfg.min_frontier_cells)
     reach = ctx.reachable() if ctx.reachable is not None else None
     if reach is not None:
-        reach = dilate(reach, ctx.reach_tolerance_cells)
+        reach = _near_through_open(ctx, reach)
     if not ctx.explored_xy and reach is None:
         return fronts
     done = np.array(ctx.explored_xy, dtype=np.float64).reshape(-1, 2)
@@ -294,6 +294,15 @@ def _frontiers(ctx: DecisionContext) -> list:
             keep.append(type(f)(f.cells[ok], f.centroid_xy))
     keep.sort(key=lambda f: -f.size)
     return keep
+
+
+def _near_through_open(ctx: DecisionContext, mask: np.ndarray) -> np.ndarray:
+    """The cells within ``reach_tolerance_cells`` of ``mask`` without crossing an occupied
+    cell. A plain dilation reached across walls: through a window the depth camera maps a
+    strip of ground outside the house, and its frontier, two cells from a reachable cell
+    inside, was chosen again and again (dev-11-1 spent 80 steps beside the wall)."""
+    assert ctx.grid is not None
+    return grow_within(mask, ~ctx.grid.occupied(), math.ceil(ctx.reach_tolerance_cells))
 
 
 def explore_nearest_frontier(ctx: DecisionContext) -> Decision:
@@ -337,7 +346,7 @@ def _nearest_frontier_by_path(ctx: DecisionContext, fronts: list) -> Decision | 
     owner = np.concatenate([np.full(len(f.cells), k) for k, f in enumerate(fronts)])
     mask = np.zeros(shape, dtype=bool)
     mask[cells[:, 0], cells[:, 1]] = True
-    ends = dilate(mask, ctx.reach_tolerance_cells)
+    ends = _near_through_open(ctx, mask)
     dist = ctx.path_distances(ends)
     if dist is None:
         return None

@@ -106,6 +106,22 @@ def dilate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
     return out
 
 
+def grow_within(mask: np.ndarray, allowed: np.ndarray, steps: int) -> np.ndarray:
+    """``mask`` grown by ``steps`` 4-neighbour steps, each only into ``allowed`` cells: a
+    geodesic dilation, which, unlike :func:`dilate`, does not reach across a wall one cell
+    thick (or between two diagonal wall cells)."""
+    out = np.asarray(mask, dtype=bool).copy()
+    allowed = np.asarray(allowed, dtype=bool)
+    for _ in range(max(int(steps), 0)):
+        grown = out.copy()
+        grown[1:] |= out[:-1]
+        grown[:-1] |= out[1:]
+        grown[:, 1:] |= out[:, :-1]
+        grown[:, :-1] |= out[:, 1:]
+        out = (grown & allowed) | out
+    return out
+
+
 class OccupancyGrid:
     """Log-odds occupancy on a growing 2-D grid."""
 

@@ -73,6 +73,24 @@ def test_dilate_disk():
     assert d.sum() == 13 and d[1, 3] and not d[1, 2]
 
 
+def test_grow_within_does_not_cross_a_thin_wall():
+    from dgn_ros.core.occupancy import grow_within
+    wall = np.zeros((9, 9), bool)
+    wall[:, 4] = True
+    wall[4, 4] = False
+    wall[4, 3] = wall[4, 5] = False
+    wall[3, 4] = wall[5, 4] = True
+    seed = np.zeros_like(wall)
+    seed[1, 3] = True
+    grown = grow_within(seed, ~wall, 2)
+    assert grown[1, 3] and grown[1, 1] and grown[3, 3] and not grown[:, 4:].any()
+    assert dilate(seed, 2)[1, 5]                         # a plain dilation crosses the wall
+    seed2 = np.zeros_like(wall)
+    seed2[4, 3] = True                                   # ... the gap in it is passed
+    assert grow_within(seed2, ~wall, 2)[4, 5]
+    assert np.array_equal(grow_within(seed, ~wall, 0), seed)
+
+
 def test_grid_grows_and_keeps_alignment():
     g = OccupancyGrid(0.1, (0.0, 0.0), (10, 10), GridConfig(grow_margin_m=0.5))
     g.mark_obstacles(np.array([[0.55, 0.55]]))

@@ -466,6 +466,33 @@ def test_exploration_skips_frontiers_the_robot_cannot_reach(shipped_ekg):
     assert d.kind == "explore" and d.target_xy[0] < -2.5      # the reachable west edge
 
 
+def test_a_frontier_behind_a_wall_beside_the_robot_is_not_taken(shipped_ekg):
+    """Through a window the depth camera maps a strip of ground outside the house. With the
+    robot beside the wall, a reachable cell lies two cells from that strip's frontier across
+    the one-cell wall; the reach tolerance must not cross the wall (dev-11-1 spent 80 steps
+    driving along it)."""
+    from dgn_ros.core.decision import explore_nearest_frontier
+    from dgn_ros.core.occupancy import dilate
+
+    grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 40))
+    xs, ys = np.meshgrid(np.arange(-1.95, 1.2, 0.05), np.arange(-1.95, 1.95, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))       # room + a strip to x = 1.2
+    walls = [(1.05, y) for y in np.arange(-1.95, 1.95, 0.05)] + \
+            [(x, y) for x in np.arange(-1.95, 1.05, 0.05) for y in (-1.95, 1.9)] + \
+            [(-1.95, y) for y in np.arange(-1.95, 1.95, 0.05)]
+    for _ in range(5):
+        grid.mark_obstacles(np.array(walls))
+    nav = Navigator(load_config(), shipped_ekg)
+    nav.set_goal(GoalDescription("Pillow"))
+    nav.grid = grid
+    ctx = nav._context((0.75, 0.0, 0.0))
+    reach = ctx.reachable()
+    strip = grid.frontier_mask() & ~reach
+    assert strip.any() and (dilate(reach, ctx.reach_tolerance_cells) & strip).any()
+    d = explore_nearest_frontier(ctx)
+    assert d.kind == "none", d          # the strip's frontier is not a target
+
+
 def test_the_nearest_frontier_is_the_nearest_to_drive_to(shipped_ekg):
     from dgn_ros.core.decision import explore_nearest_frontier
     from dgn_ros.core.occupancy import path_distances, reachable_from
