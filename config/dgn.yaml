@@ -63,6 +63,7 @@ planning:                         # Sec. III-C
   approach_radius_m: 0.8
   max_approach_radius_m: 2.0
   narrow_passage_radius_m: 0.1     # nothing left to go to: inflate by this instead (a doorway narrowed shut)
+  max_detour_ratio: 3.0             # a sub-target (not the goal) farther to drive than this x the line + 2 m: given up; 0: off
   unknown_is_blocked: false
   move_step_m: 0.25
   rotate_step_deg: 90.0

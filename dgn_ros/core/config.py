@@ -182,6 +182,10 @@ class PlanningConfig:
     #: robot_radius_m for the rest of the goal: the map's noise can narrow a doorway the robot
     #: has driven through until it seals the rest of the house off (>= robot_radius_m: off).
     narrow_passage_radius_m: float = field(default=0.1, metadata=value_range(0.0, 5.0))
+    #: A sub-target that is not the goal (a frontier, an object of another category) whose
+    #: path is longer than this times the straight line (plus 2 m) is given up like an
+    #: unreachable one: the walls A* could not see yet make it a tour of the house (0: off).
+    max_detour_ratio: float = field(default=3.0, metadata=value_range(0.0))
     #: Treat never-observed cells as blocked (pessimistic) instead of free (optimistic).
     unknown_is_blocked: bool = False
     move_step_m: float = field(default=0.25, metadata=value_range(0.01, 5.0))

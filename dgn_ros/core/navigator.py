@@ -57,6 +57,11 @@ class PlannedPath:
     goal_xy: tuple[float, float] = (0.0, 0.0)   # the reached cell (the approach point)
 
 
+#: metres a sub-target's path may run beyond ``max_detour_ratio`` times the straight line
+#: (a short hop round a table is no detour)
+DETOUR_SLACK_M = 2.0
+
+
 @dataclass
 class _StepState:
     queue: list[str] = field(default_factory=list)
@@ -305,6 +310,24 @@ class Navigator:
 
     # ---- discrete-action agent ------------------------------------------------------------
 
+    def _is_detour(self, plan: PlannedPath, pose: tuple[float, float, float]) -> bool:
+        """A path to a sub-target (a frontier, a coverage point, an object of another category
+        than the goal's) longer than ``planning.max_detour_ratio`` times the straight line to
+        its end, plus DETOUR_SLACK_M. A* plans through unknown space; as the map fills in,
+        each re-plan to a target the walls hide goes round farther (dev-56-0: 3.9 m to a
+        pillow 2 m away, then 10, 17, 31 and 61 m, the robot driving after it through the
+        house). The goal itself, and instances of its category, are never given up this way."""
+        ratio = self.cfg.planning.max_detour_ratio
+        dec = plan.decision
+        if ratio <= 0 or dec.is_goal:
+            return False
+        if (dec.node_id is not None and dec.node_id in self.ikg.graph
+                and self.goal is not None
+                and self.ikg.node(dec.node_id)["category"] == self.goal.category):
+            return False
+        straight = math.hypot(plan.goal_xy[0] - pose[0], plan.goal_xy[1] - pose[1])
+        return plan.length > ratio * straight + DETOUR_SLACK_M
+
     def _path_blocked(self, plan: PlannedPath, robot_xy: tuple[float, float]) -> bool:
         blocked = self._blocked(robot_xy)
         cells = np.array(plan.cells[1:], dtype=np.int64).reshape(-1, 2)
@@ -376,6 +399,8 @@ class Navigator:
                     continue
                 break
             plan = self.plan(pose, decision)
+            if plan is not None and self._is_detour(plan, pose):
+                plan = None   # worth as little as an unreachable one
             if plan is None:  # unreachable: never pick it again
                 if decision.node_id is not None:
                     self.excluded.add(decision.node_id)

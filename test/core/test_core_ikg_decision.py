@@ -410,6 +410,34 @@ def test_a_doorway_the_inflation_seals_is_planned_through_once_nothing_else_is_l
     assert not off._narrow and off._state.plan is None
 
 
+def test_a_correlated_object_behind_a_long_wall_is_not_toured_to(ekg):
+    """planning.max_detour_ratio: a bed 2 m away behind a wall whose only gap is 8 m off is
+    a 17 m drive; that sub-target is given up like an unreachable one. An instance of the
+    goal's category is driven to all the same."""
+    def step(category, **over):
+        nav = _room_navigator(ekg, **{"navigator.scan_at_start": False, **over})
+        grid = OccupancyGrid(0.1, (-1.5, -1.5), (50, 110))      # x in [-1.5, 9.5], y in [-1.5, 3.5]
+        xs, ys = np.meshgrid(np.arange(-1.45, 9.45, 0.05), np.arange(-1.45, 3.45, 0.05))
+        grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+        walls = [(x, y) for x in np.arange(-1.45, 9.45, 0.05) for y in (-1.45, 3.4)] + \
+                [(x, y) for x in (-1.45, 9.4) for y in np.arange(-1.45, 3.45, 0.05)] + \
+                [(x, 1.0) for x in np.arange(-1.45, 8.0, 0.05)]
+        for _ in range(5):
+            grid.mark_obstacles(np.array(walls))
+        nav.grid = grid
+        nid, = nav.observe([ob(category, (0.0, 2.2, 0.4))], robot_pose_xyyaw=(0.0, 0.0, 0.0))
+        nav.step([], None, None, None, (0.0, 0.0, 0.0))
+        return nav, nid
+
+    nav, bed = step("Bed")
+    assert bed in nav.excluded
+    assert nav._state.plan is None or nav._state.plan.decision.node_id != bed
+    nav, bed = step("Bed", **{"planning.max_detour_ratio": 0.0})        # off
+    assert nav._state.plan.decision.node_id == bed and nav._state.plan.length > 15.0
+    nav, pillow = step("Pillow")
+    assert pillow not in nav.excluded and nav._state.plan.decision.node_id == pillow
+
+
 def test_scan_at_start_finds_a_goal_behind_the_robot(ekg):
     behind = [("Pillow", (-2.0, 0.0, 0.6))]
     nav = _room_navigator(ekg)  # scan_at_start is the default
