@@ -75,7 +75,7 @@ def _wall_inward_normal(wall: Wall, house: House) -> np.ndarray:
 
 def wall_pieces(wall: Wall) -> list[tuple[float, float, float, float]]:
     """Solid rectangles ``(s0, s1, z0, z1)`` of a wall (along-wall and height intervals) once
-    its door and window holes are cut out."""
+    its door and window holes are cut out (closed doors have none, see house.py)."""
     length, height = wall.length, wall.height
     cuts = {0.0, length}
     for hole in wall.holes:
