@@ -184,7 +184,8 @@ class PlanningConfig:
     narrow_passage_radius_m: float = field(default=0.1, metadata=value_range(0.0, 5.0))
     #: A sub-target that is not the goal (a frontier, an object of another category) whose
     #: path is longer than this times the straight line (plus 2 m) is given up like an
-    #: unreachable one: the walls A* could not see yet make it a tour of the house (0: off).
+    #: unreachable one: the walls A* could not see yet make it a tour of the house (0: off;
+    #: below 1 most sub-targets would be given up).
     max_detour_ratio: float = field(default=3.0, metadata=value_range(0.0))
     #: Treat never-observed cells as blocked (pessimistic) instead of free (optimistic).
     unknown_is_blocked: bool = False

@@ -299,8 +299,8 @@ def _frontiers(ctx: DecisionContext) -> list:
 def _near_through_open(ctx: DecisionContext, mask: np.ndarray) -> np.ndarray:
     """The cells within ``reach_tolerance_cells`` of ``mask`` without crossing an occupied
     cell. A plain dilation reached across walls: through a window the depth camera maps a
-    strip of ground outside the house, and its frontier, two cells from a reachable cell
-    inside, was chosen again and again (dev-11-1 spent 80 steps beside the wall)."""
+    strip of floor outside the house that no view can clear, and with the robot beside the
+    wall a reachable cell lies two cells from its frontier."""
     assert ctx.grid is not None
     return grow_within(mask, ~ctx.grid.occupied(), math.ceil(ctx.reach_tolerance_cells))
 

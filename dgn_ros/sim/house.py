@@ -297,9 +297,9 @@ def _parse_walls(record: Mapping[str, Any], index: int) -> tuple[list[dict], dic
 
 def _is_closed_door(item: Mapping[str, Any], index: int, fname: str) -> bool:
     """A door whose ``openness`` is 0: ProcTHOR's front door, in the exterior wall, closed
-    and not openable. It stays wall: cut as a hole, it showed the depth camera a strip of the
-    ground outside, whose frontier the robot kept driving to and could never reach. Doorways
-    and frames (openness 1 or none) are open."""
+    and not openable. It stays wall: cut as a hole, it showed the depth camera the strip of
+    floor the scene has outside the house, a frontier no view could clear, which the robot
+    kept going back to. Doorways and frames (openness 1 or none) are open."""
     openness = item.get("openness")
     return openness is not None and _number(openness, index, f"{fname}.openness") <= 0.0
 

@@ -138,8 +138,13 @@ def _record(argv: list[str] | None) -> int:
         announced = True
         started = time.monotonic()
         last_discovery = started
+        receiving: set[str] = set()
         while not stop["flag"]:
             executor.spin_once(timeout_sec=0.05)
+            for topic, n in recorder.counts.items():
+                if n and topic not in receiving:  # the subscription is matched: data flows
+                    receiving.add(topic)
+                    print(f"{PROG}: first message on {topic}", flush=True)
             now = time.monotonic()
             if args.all and now - last_discovery > 0.5:
                 for topic in recorder.discover():

@@ -495,10 +495,10 @@ def test_exploration_skips_frontiers_the_robot_cannot_reach(shipped_ekg):
 
 
 def test_a_frontier_behind_a_wall_beside_the_robot_is_not_taken(shipped_ekg):
-    """Through a window the depth camera maps a strip of ground outside the house. With the
+    """Through a window the depth camera maps a strip of floor outside the house. With the
     robot beside the wall, a reachable cell lies two cells from that strip's frontier across
-    the one-cell wall; the reach tolerance must not cross the wall (dev-11-1 spent 80 steps
-    driving along it)."""
+    the one-cell wall; the reach tolerance must not cross the wall (the front door's hole made
+    the same kind of strip, and dev-11-1 spent 80 steps beside it)."""
     from dgn_ros.core.decision import explore_nearest_frontier
     from dgn_ros.core.occupancy import dilate
 

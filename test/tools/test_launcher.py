@@ -55,6 +55,8 @@ def test_start_respawn_and_stop(tmp_path, small_bag, ros_env, procs):
     pid = int(launch.wait_for(r"ekg_node started, pid (\d+)").group(1))
     launch.wait_for(r"\[ekg_node\] .*EKG with \d+ categories ready on /robot1/query_priors")
     launch.wait_for(r"\[recorder\] dgn-bag-record: recording 1 topic")
+    # discovery can lag on a loaded machine: the bag checked below must hold a message
+    launch.wait_for(r"\[recorder\] dgn-bag-record: first message on /dgn/action", timeout=30)
     os.kill(pid, signal.SIGKILL)
     launch.wait_for(r"ekg_node exited \(killed by SIGKILL\); respawning in 0.5 s")
     new_pid = int(launch.wait_for(r"ekg_node respawned \(start 2\), pid (\d+)").group(1))
