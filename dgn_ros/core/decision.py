@@ -34,9 +34,10 @@ Both rules share the goal test and the exploration fallback:
   the robot; with no frontier either, the nearest place the robot has not passed within
   ``coverage_radius_m`` (small objects are seen only from close by); with none left, the best
   unmatched goal-category node (highest m, then nearest) is taken as the goal - a best guess
-  rather than giving up - and without one the decision is ``none``. The best guess also comes before exploring once the goal's step budget
-  is nearly spent (``guess_reserve_steps`` decisions left): a true goal instance whose view
-  failed a test is better than a budget that runs out.
+  rather than giving up - and without one the decision is ``none``. The best guess also
+  comes before exploring once the goal's step budget is nearly spent (``guess_reserve_steps``
+  decisions left): a true goal instance whose view failed a test is better than a budget
+  that runs out.
 """
 
 from __future__ import annotations
@@ -237,8 +238,8 @@ def _explore_or_best_guess(ctx: DecisionContext, matches: dict[int, tuple[float,
 def cover_unvisited(ctx: DecisionContext) -> Decision:
     """With no frontier left, the nearest reachable free cell farther than
     ``coverage_radius_m`` from everywhere the robot has been (and from every exploration
-    target it reached or gave up on): a fully mapped room still hides what is too small to be detected
-    from across it, and the robot used to say Done there with half its budget left. Each
+    target it reached or gave up on): a fully mapped room still hides what is too small to be
+    detected from across it, and the robot used to say Done there with half its budget left. Each
     target reached covers its surroundings, so the search ends once every reachable cell is
     within the radius of the robot's path."""
     radius = ctx.cfg.coverage_radius_m
