@@ -75,3 +75,4 @@ navigator:                        # ablations (Table III), look-around scans
   use_ikg: true
   scan_at_start: true             # a full circle on the spot before the first decision
   scan_at_frontier: false         # ... and on reaching each exploration target
+  keep_instance_target: true      # a path to an instance cut short: re-planned to the same instance, not decided again

@@ -211,6 +211,10 @@ class NavigatorConfig:
     scan_at_start: bool = True
     #: The same scan on reaching each exploration (frontier) target.
     scan_at_frontier: bool = False
+    #: A path to an instance (not the goal) cut short - blocked by what the map showed on
+    #: the way, or the robot off its expected pose - is planned again to the same instance
+    #: instead of deciding again; False: Eq. 5 decides again each time.
+    keep_instance_target: bool = True
 
 
 @dataclass

@@ -102,7 +102,8 @@ class Navigator:
         self.explored_xy: list[tuple[float, float]] = []
         self.travelled_xy: list[tuple[float, float]] = []
         self._state = _StepState()
-        self._at_goal_approach = False
+        self._goal_approach_xy: tuple[float, float] | None = None
+        self._step_xy: tuple[float, float] | None = None   # where the last step was decided
         self._narrow = False   # planning with narrow_passage_radius_m (see _step)
         self._episode += 1
         rng = np.random.default_rng([self.cfg.decision.random_seed, self._episode])
@@ -134,7 +135,7 @@ class Navigator:
         self.goal = GoalDescription(cat, goal.keypoints, goal.descriptors, goal.appearance,
                                     goal.surround)
         self._state = _StepState()
-        self._at_goal_approach = False
+        self._goal_approach_xy = None
         self._narrow = False
         if self.cfg.navigator.scan_at_start:
             self._state.scan_turns = self._full_circle_turns() - 1
@@ -219,7 +220,7 @@ class Navigator:
             return path_distances(self._blocked(xy), cell, ends) * self.grid.resolution
 
         return DecisionContext(self.ikg, self.goal, self.prior, xy, self.grid,
-                               self.cfg.decision, self.matcher, self._at_goal_approach,
+                               self.cfg.decision, self.matcher, self._at_goal_approach(xy),
                                frozenset(self.excluded), tuple(self.explored_xy), reachable,
                                max(self.cfg.planning.robot_radius_m, self.grid.resolution)
                                / self.grid.resolution if self.grid is not None else 2.0,
@@ -348,6 +349,7 @@ class Navigator:
         st = self._state
         p = self.cfg.planning
         pose = (float(robot_pose[0]), float(robot_pose[1]), float(robot_pose[2]))
+        self._step_xy = (pose[0], pose[1])
         last = self.travelled_xy[-1] if self.travelled_xy else None
         if last is None or math.hypot(pose[0] - last[0], pose[1] - last[1]) >= p.move_step_m:
             self.travelled_xy.append((pose[0], pose[1]))
@@ -380,11 +382,16 @@ class Navigator:
         if not replan:
             return self._emit(pose)
         if st.plan is not None and not st.queue:
-            self._reached(st.plan)
+            self._reached(st.plan, pose)
             if st.scan_turns > 0:  # a frontier reached: look around before deciding
                 st.plan = None
                 st.scan_turns -= 1
                 return self._turn(pose)
+        elif st.plan is not None:
+            kept = self._replan_same_instance(st.plan, pose)
+            if kept is not None:
+                st.plan, st.queue = kept, list(kept.actions)
+                return self._emit(pose)
         for _ in range(4):  # a reached target may need another decision at once
             decision = self.decide(pose)
             if decision.kind == "done":
@@ -410,7 +417,7 @@ class Navigator:
                     continue
                 break
             if not plan.actions:
-                self._reached(plan, closest=True)
+                self._reached(plan, pose, closest=True)
                 continue
             st.plan, st.queue, st.idle_turns = plan, list(plan.actions), 0
             return self._emit(pose)
@@ -420,6 +427,33 @@ class Navigator:
         if st.idle_turns > self._full_circle_turns():
             return "Done"
         return self._turn(pose)
+
+    def _replan_same_instance(self, plan: PlannedPath, pose: tuple[float, float, float]
+                              ) -> PlannedPath | None:
+        """A new path to the instance a plan cut short (its path blocked by what the map
+        showed on the way, or the robot off its expected pose) was heading for, or None when
+        the rule must decide again: the goal is in sight, the instance is gone from the IKG
+        (merged), visited or excluded, or no longer reachable.
+
+        Deciding again there let Eq. 5 switch targets every few steps: its distance term
+        favours the farthest candidate, so the one being approached loses to the others as
+        the robot nears it, and the robot drove in circles round a table among the
+        unconfirmed chairs around it (dev-3-0: 190 steps, none of them reached)."""
+        dec = plan.decision
+        if not self.cfg.navigator.keep_instance_target or dec.kind != "instance" \
+                or dec.is_goal or dec.node_id is None:
+            return None
+        nid = dec.node_id
+        if nid not in self.ikg.graph or nid in self.excluded or self.ikg.node(nid)["visited"]:
+            return None
+        if self.goal_in_sight(pose) is not None:
+            return None
+        p = self.ikg.node(nid)["position"]
+        again = dataclasses.replace(dec, target_xy=(float(p[0]), float(p[1])))
+        new = self.plan(pose, again)
+        if new is None or not new.actions or self._is_detour(new, pose):
+            return None
+        return new
 
     def _full_circle_turns(self) -> int:
         return max(1, int(round(360.0 / self.cfg.planning.rotate_step_deg)))
@@ -431,7 +465,8 @@ class Navigator:
         st.last_action, st.last_pose = "RotateLeft", pose
         return "RotateLeft"
 
-    def _reached(self, plan: PlannedPath, closest: bool = False) -> None:
+    def _reached(self, plan: PlannedPath, pose: tuple[float, float, float],
+                 closest: bool = False) -> None:
         """Bookkeeping when a plan's last action was issued (or it needed none).
 
         Reaching the goal's approach point allows Done (``at_goal_approach``) only when that
@@ -440,6 +475,7 @@ class Navigator:
         on a wider ring (``max_approach_radius_m``) because the nearer rings were blocked in the
         map *at planning time* is not enough: the map has grown on the way, so the navigator
         re-plans once before saying Done (it used to say Done up to 2 m from small goals).
+        The permission holds only where it was given (:meth:`_at_goal_approach`).
         """
         dec = plan.decision
         if dec.kind == "explore":
@@ -452,9 +488,24 @@ class Navigator:
                 near = math.hypot(plan.goal_xy[0] - float(pos[0]), plan.goal_xy[1] - float(pos[1])
                                   ) <= self.cfg.decision.success_radius_m
                 if near or closest:
-                    self._at_goal_approach = True
+                    self._goal_approach_xy = (pose[0], pose[1])
             else:
                 self.ikg.mark_visited(dec.node_id)
+
+    def at_goal_approach(self) -> bool:
+        """Whether the robot stood at the goal's approach point when it last stepped (it is
+        verifying the goal there: the next confirmation says Done)."""
+        return self._step_xy is not None and self._at_goal_approach(self._step_xy)
+
+    def _at_goal_approach(self, xy: tuple[float, float]) -> bool:
+        """The robot stands where it reached (or gave up nearing) the goal's approach point.
+
+        The permission to say Done there is a place, not a state of the episode: the robot
+        used to keep it after the goal's confirmation lapsed and it drove on, then said Done
+        1.8 m from the goal when the confirmation came back (dev-3-0)."""
+        at = self._goal_approach_xy
+        return at is not None and math.hypot(xy[0] - at[0], xy[1] - at[1]) \
+            <= 0.5 * self.cfg.planning.move_step_m
 
     def _abandon(self, plan: PlannedPath, pose: tuple[float, float, float]) -> None:
         """Give up a target the robot keeps bumping on the way to: the grid cannot show the
@@ -473,7 +524,7 @@ class Navigator:
                 near = math.hypot(pose[0] - float(pos[0]), pose[1] - float(pos[1])
                                   ) <= self.cfg.planning.max_approach_radius_m
             if near:
-                self._at_goal_approach = True
+                self._goal_approach_xy = (pose[0], pose[1])
             else:
                 self.excluded.add(dec.node_id)
 

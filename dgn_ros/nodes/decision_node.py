@@ -187,7 +187,7 @@ def feedback_fields(navigator: Navigator) -> tuple[str, int, str, tuple[float, f
     if dec.kind != "instance" or dec.node_id is None:
         xy = dec.target_xy or (0.0, 0.0)
         return "exploring", 0, "", (float(xy[0]), float(xy[1]), 0.0)
-    state = "verifying" if navigator._at_goal_approach else (  # noqa: SLF001
+    state = "verifying" if navigator.at_goal_approach() else (
         "approaching" if dec.is_goal else "exploring")
     category, pos = "", (0.0, 0.0, 0.0)
     if dec.node_id in navigator.ikg.graph:

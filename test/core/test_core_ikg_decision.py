@@ -332,7 +332,7 @@ def test_a_target_behind_an_obstacle_the_map_cannot_show_is_given_up(ekg):
     # three bumps on the way to the pillow, then never again; other targets beyond the wall
     # are given up alike. 3 m away, the pillow is unreachable, not reached
     assert bumps[pillow_xy] == 3 and max(bumps.values()) <= 3
-    assert pillow_node in nav.excluded and not nav._at_goal_approach
+    assert pillow_node in nav.excluded and not nav.at_goal_approach()
 
 
 def test_a_mapped_room_is_searched_from_close_by_before_giving_up(ekg):
@@ -584,3 +584,68 @@ def test_resumed_ikg_makes_a_remembered_goal_a_candidate_at_once(ekg):
     bad = dict(saved, categories=saved["categories"][:-1])
     with pytest.raises(IKGFormatError, match="test"):
         fresh.resume_ikg(bad, where="test")
+
+
+def test_done_at_the_goal_approach_holds_only_where_it_was_reached(ekg):
+    """The robot reaches the pillow's approach point, but the views from there make the
+    pillow fail its appearance test, and it drives on towards the bed. When the pillow passes
+    again the robot is 1.5 m from it: it must approach it again, not say Done from there (it
+    did, with the permission of the approach point kept for the rest of the goal: dev-3-0)."""
+    pillow_xyz, bed_xyz = (2.5, 0.0, 0.4), (-3.0, 2.5, 0.3)
+    same, other = np.array([1.0, 0.0, 0.0, 0.0], np.float32), np.array([0, 0, 0, 1.0], np.float32)
+    nav = Navigator(load_config(overrides={"navigator.scan_at_start": False}), ekg)
+    nav.set_goal(GoalDescription("Pillow", appearance=same))
+    nav.observe([], robot_pose_xyyaw=(0.0, 0.0, 0.0))
+
+    def seen(cat, xyz, hist):
+        return InstanceObservation(cat, 0.9, (0, 0, 1, 1), np.array(xyz, float),
+                                   appearance=hist)
+
+    pose, phase, approached, done_at = (0.0, 0.0, 0.0), "far", False, None
+    for t in range(300):
+        _sense(nav.grid, pose, 8.0)
+        d = math.hypot(pose[0] - pillow_xyz[0], pose[1] - pillow_xyz[1])
+        if phase == "far" and d < 1.3:
+            phase = "close"            # the views from close by look different
+        elif phase == "close" and approached and d > 1.4:
+            phase = "again"            # ... and from farther away the pillow passes again
+        hist = {"far": 50 * same, "close": 500 * other, "again": 5000 * same}[phase]
+        a = nav.step([seen("Pillow", pillow_xyz, hist), seen("Bed", bed_xyz, 50 * other)],
+                     None, None, None, pose, stamp=float(t))
+        approached |= nav.at_goal_approach()
+        if a == "Done":
+            done_at = d
+            break
+        pose = apply_action(pose, a)
+    assert approached and phase == "again"
+    assert done_at is not None and done_at <= 1.0
+
+
+@pytest.mark.parametrize("keep", [True, False])
+def test_a_path_cut_short_is_planned_again_to_the_same_instance(ekg, keep):
+    """navigator.keep_instance_target: the robot heads for the farther of two beds (Eq. 5's
+    distance term); a box on the way, seen once it is near, blocks the path. Planned again,
+    the path goes round the box to the same bed; deciding again instead switched to the
+    other bed, now the farther one (dev-3-0 circled a table that way for 190 steps)."""
+    beds = [("Bed", (2.6, 0.0, 0.3)), ("Bed", (-2.4, 0.0, 0.3))]
+    nav = _room_navigator(ekg, **{"navigator.scan_at_start": False,
+                                  "navigator.keep_instance_target": keep})
+    pose, first, box_seen = (0.0, 0.0, 0.0), None, False
+    for t in range(12):
+        _sense(nav.grid, pose, 8.0)
+        if pose[0] >= 0.5 and not box_seen:
+            box = np.stack([np.full(21, 1.3), np.linspace(-0.5, 0.5, 21)], 1)
+            for _ in range(5):
+                nav.grid.mark_obstacles(box)
+            box_seen = True
+        a = nav.step([ob(c, p) for c, p in beds], None, None, None, pose, stamp=float(t))
+        target = nav._state.plan.decision.node_id
+        first = target if first is None else first
+        if box_seen:
+            break
+        pose = apply_action(pose, a)
+    east = min(nav.ikg.nodes_of("Bed"), key=lambda n: -nav.ikg.node(n)["position"][0])
+    assert first == east and box_seen
+    assert (target == east) == keep
+    if keep:   # round the box
+        assert max(abs(p[1]) for p in nav._state.plan.poses) > 0.5
