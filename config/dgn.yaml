@@ -49,7 +49,7 @@ decision:                         # Sec. III-B
   success_radius_m: 1.0
   goal_min_match_degree: 0.2
   goal_min_matches: 8
-  goal_min_appearance: 0.5        # colour-histogram similarity (Bhattacharyya) for the goal; 0: off
+  goal_min_appearance: 0.3        # colour-histogram similarity (Bhattacharyya) for the goal; 0: off
   goal_min_surround: 0.6          # the same for the ring around it (tells copies of an asset apart); 0: off
   guess_reserve_steps: 80         # this few steps left: take the best unconfirmed goal candidate; 0: off
   visit_radius_m: 1.0

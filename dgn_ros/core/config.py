@@ -143,7 +143,12 @@ class DecisionConfig:
     goal_min_matches: int = field(default=8, metadata=value_range(0))
     #: A goal-category instance is the goal when the Bhattacharyya coefficient of its colour
     #: histogram and the goal's reaches this (when both have one; 0: appearance is ignored).
-    goal_min_appearance: float = field(default=0.5, metadata=value_range(0.0, 1.0))
+    #: The goal image sees one face of the goal from within 1 m (of a sink or a counter
+    #: often a part), the robot two or three faces in other light: at 0.5 the goal instance
+    #: failed from every robot view in 8 of 118 dev episodes and was found only by the best
+    #: guess at the budget's end. At 0.3 the test keeps 98 % of the goal instance's views and
+    #: 4 % of other assets' (``benchmarks/measure_goal_cues.py``; 0.5: 91 % and 1 %).
+    goal_min_appearance: float = field(default=0.3, metadata=value_range(0.0, 1.0))
     #: ... and when the histogram of its surroundings (a ring around its box) and the goal
     #: image's reach this (when both have one; 0: ignored). Copies of one asset look alike;
     #: their rooms and neighbours may not.
@@ -152,7 +157,8 @@ class DecisionConfig:
     #: goal-category node is taken as the goal instead of exploring on (0: only when nothing
     #: is left to explore).
     guess_reserve_steps: int = field(default=80, metadata=value_range(0))
-    #: A sub-target is marked visited once the robot is this close (or at its approach point).
+    #: Frontier cells this close to an exploration target the robot reached (or gave up) are
+    #: not explored again. (An instance is visited when the robot reaches its approach point.)
     visit_radius_m: float = field(default=1.0, metadata=value_range(0.0, lo_open=True))
     #: Frontier clusters smaller than this many cells are ignored when exploring.
     min_frontier_cells: int = field(default=3, metadata=value_range(1))

@@ -55,6 +55,7 @@ class PlannedPath:
     length: float
     decision: Decision
     goal_xy: tuple[float, float] = (0.0, 0.0)   # the reached cell (the approach point)
+    inflation_m: float | None = None   # obstacles were inflated by this (None: the default)
 
 
 #: metres a sub-target's path may run beyond ``max_detour_ratio`` times the straight line
@@ -73,6 +74,17 @@ class _StepState:
     scan_turns: int = 0   # RotateLeft actions of a look-around scan still to come
     steps: int = 0        # actions returned since set_goal
     bumps: int = 0        # moves in a row that left the robot where it stood
+
+
+def _first_ring(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
+                radii: np.ndarray, res: float) -> tuple[list, float, float] | None:
+    """``(path, cost in cells, radius)`` of A* to the first of the rings ``radii`` (metres)
+    around ``goal`` that can be reached; None when none can."""
+    for r in radii:
+        path, cost = astar(blocked, start, goal, goal_radius=float(r) / res)
+        if path is not None:
+            return path, cost, float(r)
+    return None
 
 
 class Navigator:
@@ -230,7 +242,8 @@ class Navigator:
                                if self.cfg.decision.frontier_distance == "driving" else None,
                                travelled_xy=tuple(self.travelled_xy))
 
-    def _blocked(self, around_xy: tuple[float, float] | None = None) -> np.ndarray:
+    def _blocked(self, around_xy: tuple[float, float] | None = None,
+                 inflation_m: float | None = None) -> np.ndarray:
         """Cells the robot may not enter: obstacles inflated by the robot radius.
 
         With ``around_xy`` (the robot's position) the inflated-but-not-occupied cells within
@@ -243,12 +256,13 @@ class Navigator:
         assert self.grid is not None
         # one step asks for this up to four times (path check, frontier reachability, A*):
         # the map has not changed in between unless its version moved
-        key = (self.grid.version, self._inflation_m(), None if around_xy is None else
+        radius = self._inflation_m() if inflation_m is None else inflation_m
+        key = (self.grid.version, radius, None if around_xy is None else
                (float(around_xy[0]), float(around_xy[1])))
         cached = self._blocked_cache
         if cached is not None and cached[0] is self.grid and cached[1] == key:
             return cached[2]
-        blocked = self._compute_blocked(around_xy)
+        blocked = self._compute_blocked(around_xy, radius)
         blocked.flags.writeable = False  # shared by the callers of this step
         self._blocked_cache = (self.grid, key, blocked)
         return blocked
@@ -258,9 +272,9 @@ class Navigator:
         return min(p.robot_radius_m, p.narrow_passage_radius_m) if self._narrow \
             else p.robot_radius_m
 
-    def _compute_blocked(self, around_xy: tuple[float, float] | None) -> np.ndarray:
+    def _compute_blocked(self, around_xy: tuple[float, float] | None,
+                         radius: float) -> np.ndarray:
         p = self.cfg.planning
-        radius = self._inflation_m()
         blocked = self.grid.inflated(radius, p.unknown_is_blocked)
         if around_xy is not None:
             res = self.grid.resolution
@@ -277,7 +291,15 @@ class Navigator:
 
     def plan(self, robot_pose: Sequence[float], decision: Decision) -> PlannedPath | None:
         """A* from the robot to the decision's target (any free cell within the approach
-        radius for an instance); ``None`` when nothing reachable was found."""
+        radius for an instance); ``None`` when nothing reachable was found.
+
+        The goal gets one more try when no cell within ``success_radius_m`` of it can be
+        reached at the robot's inflation: the same rings within that radius at
+        ``narrow_passage_radius_m``. A cup at the back of a counter, or a knife on it, lies
+        beyond the inflated counter's edge: the robot used to say Done from the nearest cell
+        it could plan to, 1.3-1.4 m away (dev-12-1, dev-20-0), where the simulator lets it
+        stand within 1 m. The plan keeps the inflation it was made with, and the check of
+        its path on the way uses the same."""
         if decision.target_xy is None or decision.kind in ("done", "none"):
             return None
         p = self.cfg.planning
@@ -296,18 +318,25 @@ class Navigator:
                 radii = np.append(radii, p.max_approach_radius_m)
         else:
             radii = np.array([max(p.robot_radius_m, res)])
-        for r in radii:
-            path, cost = astar(blocked, start, goal, goal_radius=float(r) / res)
-            if path is not None:
-                break
-        else:
+        found, inflation = _first_ring(blocked, start, goal, radii, res), None
+        success = self.cfg.decision.success_radius_m
+        thin = min(p.robot_radius_m, p.narrow_passage_radius_m)
+        if decision.is_goal and (found is None or found[2] > success + 1e-9) \
+                and thin < self._inflation_m():
+            rings = sorted({float(r) for r in radii if r <= success + 1e-9} | {success - res})
+            closer = _first_ring(self._blocked((x, y), thin), start, goal,
+                                 np.array([r for r in rings if r > 0]), res)
+            if closer is not None:
+                found, inflation = closer, thin
+        if found is None:
             return None
+        path, cost, _ = found
         xy = self.grid.cells_to_world(np.array(path))
         xy[0] = (x, y)
         actions = compile_actions(xy, robot_pose, p.move_step_m, p.rotate_step_deg,
                                   p.allow_strafe, max_actions=p.max_actions)
         return PlannedPath(list(path), path_to_poses(xy), actions, float(cost) * res, decision,
-                           (float(xy[-1, 0]), float(xy[-1, 1])))
+                           (float(xy[-1, 0]), float(xy[-1, 1])), inflation)
 
     # ---- discrete-action agent ------------------------------------------------------------
 
@@ -330,7 +359,7 @@ class Navigator:
         return plan.length > ratio * straight + DETOUR_SLACK_M
 
     def _path_blocked(self, plan: PlannedPath, robot_xy: tuple[float, float]) -> bool:
-        blocked = self._blocked(robot_xy)
+        blocked = self._blocked(robot_xy, plan.inflation_m)
         cells = np.array(plan.cells[1:], dtype=np.int64).reshape(-1, 2)
         inside = ((cells[:, 0] >= 0) & (cells[:, 0] < blocked.shape[0]) &
                   (cells[:, 1] >= 0) & (cells[:, 1] < blocked.shape[1]))

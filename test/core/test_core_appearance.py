@@ -107,7 +107,7 @@ def test_goal_is_the_instance_that_looks_like_the_goal_image():
 
 
 def test_goal_min_appearance_is_validated():
-    assert load_config().decision.goal_min_appearance == 0.5
+    assert load_config().decision.goal_min_appearance == 0.3
     with pytest.raises(Exception, match="goal_min_appearance"):
         load_config(overrides={"decision.goal_min_appearance": 1.5})
 

@@ -609,7 +609,7 @@ def test_done_at_the_goal_approach_holds_only_where_it_was_reached(ekg):
             phase = "close"            # the views from close by look different
         elif phase == "close" and approached and d > 1.4:
             phase = "again"            # ... and from farther away the pillow passes again
-        hist = {"far": 50 * same, "close": 500 * other, "again": 5000 * same}[phase]
+        hist = {"far": 50 * same, "close": 5000 * other, "again": 50000 * same}[phase]
         a = nav.step([seen("Pillow", pillow_xyz, hist), seen("Bed", bed_xyz, 50 * other)],
                      None, None, None, pose, stamp=float(t))
         approached |= nav.at_goal_approach()
@@ -649,3 +649,31 @@ def test_a_path_cut_short_is_planned_again_to_the_same_instance(ekg, keep):
     assert (target == east) == keep
     if keep:   # round the box
         assert max(abs(p[1]) for p in nav._state.plan.poses) > 0.5
+
+
+def test_the_goal_behind_a_counter_edge_is_approached_at_the_thinner_inflation(ekg):
+    """A cup 0.65 m behind a counter's edge: at the robot's inflation no cell within
+    success_radius_m of it can be planned to (the nearest is 1.35 m off, where the robot
+    used to say Done: dev-20-0); at narrow_passage_radius_m one is. The plan keeps that
+    inflation, and its path is not found blocked on the way. Not for a sub-target."""
+    from dgn_ros.core.decision import Decision
+
+    def plan(is_goal, narrow=0.1):
+        nav = Navigator(load_config(overrides={"planning.narrow_passage_radius_m": narrow}),
+                        ekg)
+        nav.set_goal(GoalDescription("Cup"))
+        grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 60))
+        xs, ys = np.meshgrid(np.arange(-1.95, 3.95, 0.05), np.arange(-1.95, 1.95, 0.05))
+        grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+        edge = np.stack([np.full(40, 1.15), np.linspace(-1.95, 1.95, 40)], 1)
+        for _ in range(5):
+            grid.mark_obstacles(edge)
+        nav.grid = grid
+        return nav, nav.plan((0.0, 0.0, 0.0), Decision("instance", 0, (1.8, 0.0),
+                                                        is_goal=is_goal))
+
+    nav, p = plan(True)
+    assert math.hypot(p.goal_xy[0] - 1.8, p.goal_xy[1]) <= 1.0 and p.inflation_m == 0.1
+    assert not nav._path_blocked(p, (0.0, 0.0))
+    for nav, p in (plan(True, narrow=0.2), plan(False)):     # thinner inflation off; sub-target
+        assert math.hypot(p.goal_xy[0] - 1.8, p.goal_xy[1]) > 1.0 and p.inflation_m is None
