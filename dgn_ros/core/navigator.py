@@ -295,11 +295,10 @@ class Navigator:
 
         The goal gets one more try when no cell within ``success_radius_m`` of it can be
         reached at the robot's inflation: the same rings within that radius at
-        ``narrow_passage_radius_m``. A cup at the back of a counter, or a knife on it, lies
-        beyond the inflated counter's edge: the robot used to say Done from the nearest cell
-        it could plan to, 1.3-1.4 m away (dev-12-1, dev-20-0), where the simulator lets it
-        stand within 1 m. The plan keeps the inflation it was made with, and the check of
-        its path on the way uses the same."""
+        ``narrow_passage_radius_m``. A knife at the back of a counter lies beyond the
+        inflated counter's edge: the robot said Done from the nearest cell it could plan to,
+        1.27 m away (dev-20-0); at 0.1 m it stopped 0.8 m away. The plan keeps the inflation
+        it was made with, and the check of its path on the way uses the same."""
         if decision.target_xy is None or decision.kind in ("done", "none"):
             return None
         p = self.cfg.planning
@@ -467,7 +466,7 @@ class Navigator:
         Deciding again there let Eq. 5 switch targets every few steps: its distance term
         favours the farthest candidate, so the one being approached loses to the others as
         the robot nears it, and the robot drove in circles round a table among the
-        unconfirmed chairs around it (dev-3-0: 190 steps, none of them reached)."""
+        unconfirmed chairs around it (dev-3-0: 190 steps)."""
         dec = plan.decision
         if not self.cfg.navigator.keep_instance_target or dec.kind != "instance" \
                 or dec.is_goal or dec.node_id is None:

@@ -43,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes-file", default=None, help="run these saved episodes instead")
     p.add_argument("--episodes-per-house", type=int, default=None)
     p.add_argument("--max-houses", type=int, default=None, help="use at most this many houses")
+    p.add_argument("--first-house", type=int, default=0,
+                   help="draw episodes from this house index on (0: the first); e.g. a second "
+                        "tuning set from the houses a first one did not use")
     p.add_argument("--agents", default=None, help="comma list, e.g. dgn,dgn-no-ekg,random,oracle")
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--perception", choices=PERCEPTION_MODES, default=None,
@@ -71,7 +74,12 @@ def _jobs(args, config) -> tuple[list[HouseJob], dict]:
         jobs = [HouseJob(args.houses, h, agents, config, episodes=eps)
                 for h, eps in sorted(by_house.items())]
         return jobs, header
-    n_houses = houses_in_file(args.houses)
+    total = houses_in_file(args.houses)
+    first = args.first_house
+    if not 0 <= first < total:
+        raise SimConfigError(f"--first-house: {first} is not a house index of {args.houses} "
+                             f"(0 to {total - 1})")
+    n_houses = total - first
     per_house = config.episodes.episodes_per_house
     if args.max_houses is not None:
         n_houses = min(n_houses, args.max_houses)
@@ -79,7 +87,7 @@ def _jobs(args, config) -> tuple[list[HouseJob], dict]:
     n_jobs = min(n_houses, -(-wanted // per_house))
     jobs = []
     left = wanted
-    for h in range(n_jobs):
+    for h in range(first, first + n_jobs):
         jobs.append(HouseJob(args.houses, h, agents, config, count=min(per_house, left)))
         left -= per_house
     return jobs, {}

@@ -156,3 +156,29 @@ def test_cli_dgn_config_is_checked_and_recorded(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["dgn_config"]["navigator"]["scan_at_start"] is False
     assert "+dgn:" in summary["config_digest"]
+
+
+def test_cli_first_house_draws_from_the_houses_after_it(tmp_path, capsys):
+    """--first-house: a second tuning set from the houses a first one did not use (each
+    house's episodes are drawn from its own random stream, so they do not depend on it)."""
+    import argparse
+
+    from dgn_ros.sim.config import load_config as load_sim_config
+
+    houses = str(data_dir() / "houses" / "dev.jsonl.gz")
+    cfg = load_sim_config()
+
+    def jobs(**kw):
+        args = argparse.Namespace(episodes_file=None, houses=houses, max_houses=None,
+                                  episodes=None, first_house=0)
+        vars(args).update(kw)
+        return [j.house_index for j in eval_cli._jobs(args, cfg)[0]]
+
+    assert jobs(first_house=60) == list(range(60, 140))
+    assert jobs(first_house=60, max_houses=3) == [60, 61, 62]
+    per = cfg.episodes.episodes_per_house
+    assert jobs(first_house=60, episodes=2 * per + 1) == [60, 61, 62]
+    assert jobs()[:2] == [0, 1]
+    code = eval_cli.main(["--houses", houses, "--first-house", "140", "--out",
+                          str(tmp_path), "--no-progress"])
+    assert code == 2 and "--first-house: 140" in capsys.readouterr().err
