@@ -653,8 +653,8 @@ def test_a_path_cut_short_is_planned_again_to_the_same_instance(ekg, keep):
 
 def test_the_goal_behind_a_counter_edge_is_approached_at_the_thinner_inflation(ekg):
     """A cup 0.65 m behind a counter's edge: at the robot's inflation no cell within
-    success_radius_m of it can be planned to (the nearest is 1.35 m off, where the robot
-    used to say Done: dev-20-0); at narrow_passage_radius_m one is. The plan keeps that
+    success_radius_m of it can be planned to (the nearest is 1.35 m off; dev-20-0 said Done
+    1.27 m from a knife that way); at narrow_passage_radius_m one is. The plan keeps that
     inflation, and its path is not found blocked on the way. Not for a sub-target."""
     from dgn_ros.core.decision import Decision
 
