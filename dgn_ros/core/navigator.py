@@ -402,10 +402,11 @@ class Navigator:
             off = math.hypot(pose[0] - ex[0], pose[1] - ex[1])
             dyaw = abs(math.atan2(math.sin(pose[2] - ex[2]), math.cos(pose[2] - ex[2])))
             replan = off > 0.5 * p.move_step_m or dyaw > math.radians(10)
+        goal_seen: bool | None = None   # goal_in_sight(pose) once asked this step
         if not replan and st.plan is not None:
-            if not st.plan.decision.is_goal and self.goal_in_sight(pose) is not None:
-                replan = True
-            elif self._path_blocked(st.plan, pose[:2]):
+            if not st.plan.decision.is_goal:
+                goal_seen = self.goal_in_sight(pose) is not None
+            if goal_seen or self._path_blocked(st.plan, pose[:2]):
                 replan = True
         if not replan:
             return self._emit(pose)
@@ -416,7 +417,7 @@ class Navigator:
                 st.scan_turns -= 1
                 return self._turn(pose)
         elif st.plan is not None:
-            kept = self._replan_same_instance(st.plan, pose)
+            kept = self._replan_same_instance(st.plan, pose, goal_seen)
             if kept is not None:
                 st.plan, st.queue = kept, list(kept.actions)
                 return self._emit(pose)
@@ -456,8 +457,8 @@ class Navigator:
             return "Done"
         return self._turn(pose)
 
-    def _replan_same_instance(self, plan: PlannedPath, pose: tuple[float, float, float]
-                              ) -> PlannedPath | None:
+    def _replan_same_instance(self, plan: PlannedPath, pose: tuple[float, float, float],
+                              goal_seen: bool | None = None) -> PlannedPath | None:
         """A new path to the instance a plan cut short (its path blocked by what the map
         showed on the way, or the robot off its expected pose) was heading for, or None when
         the rule must decide again: the goal is in sight, the instance is gone from the IKG
@@ -466,7 +467,8 @@ class Navigator:
         Deciding again there let Eq. 5 switch targets every few steps: its distance term
         favours the farthest candidate, so the one being approached loses to the others as
         the robot nears it, and the robot drove in circles round a table among the
-        unconfirmed chairs around it (dev-3-0: 190 steps)."""
+        unconfirmed chairs around it (dev-3-0: 190 steps). ``goal_seen``: what
+        :meth:`goal_in_sight` said this step (None: not asked yet)."""
         dec = plan.decision
         if not self.cfg.navigator.keep_instance_target or dec.kind != "instance" \
                 or dec.is_goal or dec.node_id is None:
@@ -474,7 +476,9 @@ class Navigator:
         nid = dec.node_id
         if nid not in self.ikg.graph or nid in self.excluded or self.ikg.node(nid)["visited"]:
             return None
-        if self.goal_in_sight(pose) is not None:
+        if goal_seen is None:
+            goal_seen = self.goal_in_sight(pose) is not None
+        if goal_seen:
             return None
         p = self.ikg.node(nid)["position"]
         again = dataclasses.replace(dec, target_xy=(float(p[0]), float(p[1])))
