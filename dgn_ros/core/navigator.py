@@ -268,9 +268,12 @@ class Navigator:
         return blocked
 
     def _inflation_m(self) -> float:
+        return self._thin_inflation_m() if self._narrow else self.cfg.planning.robot_radius_m
+
+    def _thin_inflation_m(self) -> float:
+        """The inflation of a narrowed doorway or of the goal's last approach."""
         p = self.cfg.planning
-        return min(p.robot_radius_m, p.narrow_passage_radius_m) if self._narrow \
-            else p.robot_radius_m
+        return min(p.robot_radius_m, p.narrow_passage_radius_m)
 
     def _compute_blocked(self, around_xy: tuple[float, float] | None,
                          radius: float) -> np.ndarray:
@@ -319,7 +322,7 @@ class Navigator:
             radii = np.array([max(p.robot_radius_m, res)])
         found, inflation = _first_ring(blocked, start, goal, radii, res), None
         success = self.cfg.decision.success_radius_m
-        thin = min(p.robot_radius_m, p.narrow_passage_radius_m)
+        thin = self._thin_inflation_m()
         if decision.is_goal and (found is None or found[2] > success + 1e-9) \
                 and thin < self._inflation_m():
             rings = sorted({float(r) for r in radii if r <= success + 1e-9} | {success - res})
