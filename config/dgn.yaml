@@ -53,9 +53,11 @@ decision:                         # Sec. III-B
   goal_min_surround: 0.6          # the same for the ring around it (tells copies of an asset apart); 0: off
   guess_reserve_steps: 80         # this few steps left: take the best unconfirmed goal candidate; 0: off
   visit_radius_m: 1.0
-  min_frontier_cells: 3
+  min_frontier_cells: 10          # smaller frontier clusters (under 1 m of boundary) are left to the coverage search
   coverage_radius_m: 1.5          # no frontier left: go where the robot has not been within this; 0: off
   frontier_distance: straight     # nearest frontier: straight (line) | driving (along free cells)
+  frontier_prior_weight_m: 0.0    # metres nearer per unit of summed P(c|goal) of instances by a frontier; 0: off
+  frontier_prior_radius_m: 2.0    # ... those within this of the frontier cell
   random_seed: 0
 
 planning:                         # Sec. III-C
@@ -76,3 +78,4 @@ navigator:                        # ablations (Table III), look-around scans
   scan_at_start: true             # a full circle on the spot before the first decision
   scan_at_frontier: false         # ... and on reaching each exploration target
   keep_instance_target: true      # a path to an instance cut short: re-planned to the same instance, not decided again
+  retry_given_up_beyond_m: 3.0    # a given-up exploration target is tried again once the robot is this far from where it gave up; 0: never

@@ -157,11 +157,15 @@ class DecisionConfig:
     #: goal-category node is taken as the goal instead of exploring on (0: only when nothing
     #: is left to explore).
     guess_reserve_steps: int = field(default=80, metadata=value_range(0))
-    #: Frontier cells this close to an exploration target the robot reached (or gave up) are
-    #: not explored again. (An instance is visited when the robot reaches its approach point.)
+    #: Frontier cells this close to an exploration target the robot reached (or gave up from
+    #: nearby, ``navigator.retry_given_up_beyond_m``) are not explored again. (An instance is
+    #: visited when the robot reaches its approach point.)
     visit_radius_m: float = field(default=1.0, metadata=value_range(0.0, lo_open=True))
-    #: Frontier clusters smaller than this many cells are ignored when exploring.
-    min_frontier_cells: int = field(default=3, metadata=value_range(1))
+    #: Frontier clusters smaller than this many cells are ignored when exploring: at 0.1 m
+    #: cells, under 1 m of boundary is mostly a nook behind furniture, which the coverage
+    #: search (``coverage_radius_m``) looks at once the rooms are done (3 cells: the robot
+    #: went from one nook to the next, dev-14-1 for 36 steps).
+    min_frontier_cells: int = field(default=10, metadata=value_range(1))
     #: Once no frontier is left: drive to the nearest reachable free cell farther than this
     #: from everywhere the robot has been, to see small objects from close by (a phone
     #: across a fully mapped room is a few pixels); 0: give up at once, as before.
@@ -171,6 +175,12 @@ class DecisionConfig:
     #: but finds fewer goals on dev (it prefers the nooks of the room the robot is in to the
     #: unknown room behind a wall), so it is not the default.
     frontier_distance: Literal["straight", "driving"] = "straight"
+    #: The EKG's prompt for exploring: a frontier with objects correlated with the goal
+    #: category near it counts as this many metres nearer per unit of the summed
+    #: P(c_i | c_target) of the IKG instances within ``frontier_prior_radius_m`` (the sum
+    #: capped at 1): the kitchen's frontier for a toaster. 0: the plain nearest frontier.
+    frontier_prior_weight_m: float = field(default=0.0, metadata=value_range(0.0))
+    frontier_prior_radius_m: float = field(default=2.0, metadata=value_range(0.0, lo_open=True))
     #: Seed of the random prompts of the w/o-EKG ablation.
     random_seed: int = 0
 
@@ -221,6 +231,11 @@ class NavigatorConfig:
     #: the way, or the robot off its expected pose - is planned again to the same instance
     #: instead of deciding again; False: Eq. 5 decides again each time.
     keep_instance_target: bool = True
+    #: An exploration target given up (no path, a detour, or bumped into) keeps the frontier
+    #: and coverage cells near it out of the choice only while the robot stays within this
+    #: many metres of where it gave up: a detour from one place is the way on from another
+    #: (0: given up for the rest of the goal).
+    retry_given_up_beyond_m: float = field(default=3.0, metadata=value_range(0.0))
 
 
 @dataclass

@@ -105,7 +105,8 @@ class DecisionContext:
     matcher: KeypointMatcher
     at_goal_approach: bool = False       # the navigator stands at the goal's approach point
     excluded: frozenset[int] = frozenset()   # nodes found unreachable by the planner
-    #: exploration targets already reached: frontier cells within visit_radius_m are ignored
+    #: exploration targets already reached (or given up from nearby): frontier cells within
+    #: visit_radius_m are ignored
     explored_xy: tuple[tuple[float, float], ...] = ()
     #: () -> bool mask over ``grid``: the cells the robot can drive to (None: unknown). Frontier
     #: cells farther than ``reach_tolerance_cells`` from them (or behind an occupied cell) are
@@ -238,7 +239,7 @@ def _explore_or_best_guess(ctx: DecisionContext, matches: dict[int, tuple[float,
 def cover_unvisited(ctx: DecisionContext) -> Decision:
     """With no frontier left, the nearest reachable free cell farther than
     ``coverage_radius_m`` from everywhere the robot has been (and from every exploration
-    target it reached or gave up on): a fully mapped room still hides what is too small to be
+    target it reached, or gave up on from nearby): a fully mapped room still hides what is too small to be
     detected from across it, and the robot used to say Done there with half its budget left. Each
     target reached covers its surroundings, so the search ends once every reachable cell is
     within the radius of the robot's path."""
@@ -325,15 +326,39 @@ def explore_nearest_frontier(ctx: DecisionContext) -> Decision:
         d = _nearest_frontier_by_path(ctx, fronts)
         if d is not None:
             return d
-    best_xy, best_d, best_size = None, math.inf, 0
+    best_xy, best_cost, best_d, best_size, best_s = None, math.inf, math.inf, 0, 0.0
     for f in fronts:
         xy = ctx.grid.cells_to_world(f.cells)
         d = np.hypot(xy[:, 0] - ctx.robot_xy[0], xy[:, 1] - ctx.robot_xy[1])
         i = int(np.argmin(d))
-        if d[i] < best_d:
-            best_xy, best_d, best_size = (float(xy[i, 0]), float(xy[i, 1])), float(d[i]), f.size
+        s = frontier_prior(ctx, (float(xy[i, 0]), float(xy[i, 1])))
+        cost = float(d[i]) - ctx.cfg.frontier_prior_weight_m * s
+        if cost < best_cost:
+            best_xy, best_cost, best_d, best_size, best_s = \
+                (float(xy[i, 0]), float(xy[i, 1])), cost, float(d[i]), f.size, s
+    prompt = f", prompt {best_s:.2f}" if ctx.cfg.frontier_prior_weight_m > 0 else ""
     return Decision("explore", None, best_xy, reason=f"nearest frontier ({best_size} cells, "
-                                                     f"{best_d:.2f} m)")
+                                                     f"{best_d:.2f} m{prompt})")
+
+
+def frontier_prior(ctx: DecisionContext, xy: tuple[float, float]) -> float:
+    """The EKG's prompt at a frontier cell: the summed P(c_i | c_target) of the IKG instances
+    within ``frontier_prior_radius_m`` of it, capped at 1 (0 when the weight is off).
+
+    Eq. 5 prompts only instances above tau; most goal categories have one or no category
+    above it (P is a distribution over about 100 categories), so most of a search follows
+    the plain nearest frontier. Summed, the weaker correlations still say which room lies
+    behind a frontier."""
+    if ctx.cfg.frontier_prior_weight_m <= 0:
+        return 0.0
+    r = ctx.cfg.frontier_prior_radius_m
+    total = 0.0
+    for nid in ctx.ikg.node_ids:
+        data = ctx.ikg.node(nid)
+        p = data["position"]
+        if math.hypot(float(p[0]) - xy[0], float(p[1]) - xy[1]) <= r:
+            total += ctx.prior(data["category"])
+    return min(1.0, total)
 
 
 def _nearest_frontier_by_path(ctx: DecisionContext, fronts: list) -> Decision | None:

@@ -112,6 +112,9 @@ class Navigator:
         self._blocked_cache: tuple[OccupancyGrid, tuple, np.ndarray] | None = None
         self.excluded: set[int] = set()
         self.explored_xy: list[tuple[float, float]] = []
+        #: exploration targets given up, and where from (x, y, robot x, robot y): see
+        #: _exploration_marks
+        self.given_up_xy: list[tuple[float, float, float, float]] = []
         self.travelled_xy: list[tuple[float, float]] = []
         self._state = _StepState()
         self._goal_approach_xy: tuple[float, float] | None = None
@@ -233,7 +236,7 @@ class Navigator:
 
         return DecisionContext(self.ikg, self.goal, self.prior, xy, self.grid,
                                self.cfg.decision, self.matcher, self._at_goal_approach(xy),
-                               frozenset(self.excluded), tuple(self.explored_xy), reachable,
+                               frozenset(self.excluded), self._exploration_marks(xy), reachable,
                                max(self.cfg.planning.robot_radius_m, self.grid.resolution)
                                / self.grid.resolution if self.grid is not None else 2.0,
                                steps_left=None if self.max_steps is None
@@ -445,7 +448,7 @@ class Navigator:
                     self.excluded.add(decision.node_id)
                     continue
                 if decision.target_xy is not None:
-                    self.explored_xy.append(decision.target_xy)
+                    self._give_up(decision.target_xy)
                     continue
                 break
             if not plan.actions:
@@ -551,7 +554,7 @@ class Navigator:
         ``max_approach_radius_m`` of it (no nearer point can be driven to), else unreachable."""
         dec = plan.decision
         if dec.kind == "explore":
-            self.explored_xy.append(dec.target_xy if dec.target_xy is not None else plan.goal_xy)
+            self._give_up(dec.target_xy if dec.target_xy is not None else plan.goal_xy)
         elif dec.node_id is not None:
             near = False
             if dec.is_goal and dec.node_id in self.ikg.graph:
@@ -562,6 +565,24 @@ class Navigator:
                 self._goal_approach_xy = (pose[0], pose[1])
             else:
                 self.excluded.add(dec.node_id)
+
+    def _give_up(self, xy: tuple[float, float]) -> None:
+        """An exploration target that could not be planned to (no path, or a detour) or that
+        the robot kept bumping on the way to, given up from where the robot stands."""
+        at = self._step_xy if self._step_xy is not None else (float(xy[0]), float(xy[1]))
+        self.given_up_xy.append((float(xy[0]), float(xy[1]), at[0], at[1]))
+
+    def _exploration_marks(self, here: tuple[float, float]) -> tuple[tuple[float, float], ...]:
+        """The exploration targets that keep the frontier and coverage cells near them out of
+        the choice: those reached, and those given up from within
+        ``navigator.retry_given_up_beyond_m`` of where the robot stands. A frontier behind a
+        wall, a detour from beside the wall, used to stay given up when it had become the way
+        on: with every other frontier done the robot walked the coverage search round a
+        mapped room for 70 steps before the doorway came back into its choice (dev-35-0)."""
+        retry = self.cfg.navigator.retry_given_up_beyond_m
+        kept = [(x, y) for x, y, ax, ay in self.given_up_xy
+                if retry <= 0 or math.hypot(here[0] - ax, here[1] - ay) < retry]
+        return tuple(self.explored_xy) + tuple(kept)
 
     def _emit(self, pose: tuple[float, float, float]) -> str:
         st = self._state

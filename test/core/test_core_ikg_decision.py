@@ -677,3 +677,64 @@ def test_the_goal_behind_a_counter_edge_is_approached_at_the_thinner_inflation(e
     assert not nav._path_blocked(p, (0.0, 0.0))
     for nav, p in (plan(True, narrow=0.2), plan(False)):     # thinner inflation off; sub-target
         assert math.hypot(p.goal_xy[0] - 1.8, p.goal_xy[1]) > 1.0 and p.inflation_m is None
+
+
+@pytest.mark.parametrize("retry", [3.0, 0.0])
+def test_a_given_up_frontier_is_tried_again_once_the_robot_is_elsewhere(shipped_ekg, retry):
+    """A frontier given up from beside a wall (a detour from there) used to stay out of the
+    choice for the rest of the goal, when from elsewhere it was the way on (dev-35-0 walked a
+    mapped room for 70 steps instead). Given up, it stays out only while the robot is within
+    navigator.retry_given_up_beyond_m of where it gave up; 0 keeps the old behaviour."""
+    from dgn_ros.core.decision import _frontiers
+
+    grid = _walled_corridor(y_max=3.45, wall_y_max=2.9, wall_points=50)
+    nav = Navigator(load_config(overrides={"navigator.retry_given_up_beyond_m": retry}),
+                    shipped_ekg)
+    nav.set_goal(GoalDescription("Pillow"))
+    nav.grid = grid
+
+    def east_cell_is_a_frontier(pose):
+        cells = [grid.cells_to_world(f.cells) for f in _frontiers(nav._context(pose))]
+        xy = np.concatenate(cells) if cells else np.zeros((0, 2))
+        return bool((np.hypot(xy[:, 0] - 1.95, xy[:, 1]) < 0.5).any())
+
+    assert east_cell_is_a_frontier((0.5, 0.0, 0.0))
+    nav._step_xy = (0.5, 0.0)
+    nav._give_up((1.95, 0.0))
+    assert not east_cell_is_a_frontier((0.5, 0.0, 0.0))
+    assert not east_cell_is_a_frontier((-1.5, 1.5, 0.0))        # 2.5 m from where given up
+    assert east_cell_is_a_frontier((-1.0, 3.0, 0.0)) == (retry > 0)    # 3.4 m
+    assert not nav.explored_xy                   # a target given up is not one reached
+
+
+def test_frontiers_by_correlated_objects_are_preferred_when_weighted(shipped_ekg):
+    """Eq. 5 prompts only instances above tau; decision.frontier_prior_weight_m lets the
+    weaker correlations of the objects beside a frontier (cabinets for a fridge) pull the
+    exploration there: the west frontier, 3.5 m away beside two cabinets, beats the east one
+    2.5 m away beside a toilet once their summed P is worth more than the metre between."""
+    from dgn_ros.core.decision import explore_nearest_frontier, frontier_prior
+
+    grid = OccupancyGrid(0.1, (-4.0, -2.0), (40, 80))
+    xs, ys = np.meshgrid(np.arange(-2.95, 2.95, 0.05), np.arange(-0.95, 0.95, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    sides = np.array([(x, y) for x in np.arange(-2.95, 2.95, 0.05) for y in (-1.0, 1.0)])
+    for _ in range(5):
+        grid.mark_obstacles(sides)
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    ikg.add_observations([ob("Cabinet", (-2.5, 0.7, 0.4)), ob("Cabinet", (-2.5, -0.7, 0.4)),
+                          ob("Toilet", (2.5, 0.7, 0.4))])
+    prior = {"Cabinet": 0.3, "Toilet": 0.01}.get
+
+    def choice(weight):
+        ctx = DecisionContext(ikg, GoalDescription("Fridge"), lambda c: prior(c, 0.0),
+                              (0.5, 0.0), grid, DecisionConfig(frontier_prior_weight_m=weight),
+                              MutualNearestNeighbourMatcher())
+        return ctx, explore_nearest_frontier(ctx)
+
+    ctx, east = choice(0.0)
+    assert east.target_xy[0] > 2.5 and "prompt" not in east.reason
+    assert frontier_prior(ctx, (-3.0, 0.0)) == 0.0          # weight 0: not computed
+    ctx, west = choice(3.0)                                  # 3.5 - 3 * 0.6 < 2.5 - 3 * 0.01
+    assert west.target_xy[0] < -2.5 and "prompt 0.60" in west.reason
+    assert frontier_prior(ctx, (-3.0, 0.0)) == pytest.approx(0.6)
+    assert choice(1.0)[1].target_xy[0] > 2.5                 # 3.5 - 0.6 > 2.5 - 0.01
