@@ -239,10 +239,10 @@ def _explore_or_best_guess(ctx: DecisionContext, matches: dict[int, tuple[float,
 def cover_unvisited(ctx: DecisionContext) -> Decision:
     """With no frontier left, the nearest reachable free cell farther than
     ``coverage_radius_m`` from everywhere the robot has been (and from every exploration
-    target it reached, or gave up on from nearby): a fully mapped room still hides what is too small to be
-    detected from across it, and the robot used to say Done there with half its budget left. Each
-    target reached covers its surroundings, so the search ends once every reachable cell is
-    within the radius of the robot's path."""
+    target it reached, or gave up on from nearby): a fully mapped room still hides what is
+    too small to be detected from across it, and the robot used to say Done there with half
+    its budget left. Each target reached covers its surroundings, so the search ends once
+    every reachable cell is within the radius of the robot's path."""
     radius = ctx.cfg.coverage_radius_m
     grid = ctx.grid
     if radius <= 0 or grid is None:
