@@ -738,3 +738,29 @@ def test_frontiers_by_correlated_objects_are_preferred_when_weighted(shipped_ekg
     assert west.target_xy[0] < -2.5 and "prompt 0.60" in west.reason
     assert frontier_prior(ctx, (-3.0, 0.0)) == pytest.approx(0.6)
     assert choice(1.0)[1].target_xy[0] > 2.5                 # 3.5 - 0.6 > 2.5 - 0.01
+
+
+def test_a_nook_smaller_than_min_frontier_cells_is_left_for_later(shipped_ekg):
+    """Frontier clusters under decision.min_frontier_cells (10: 1 m of boundary) are nooks
+    behind furniture more often than ways on (dev-14-1 went from one to the next for 36
+    steps); the coverage search looks at them once the rooms are done. Here a 0.5 m gap in
+    the west wall, 1.5 m away, loses to the open east end 4.5 m away; at 3 cells it won."""
+    from dgn_ros.core.decision import explore_nearest_frontier
+
+    grid = OccupancyGrid(0.1, (-4.0, -2.0), (40, 80))
+    xs, ys = np.meshgrid(np.arange(-2.95, 2.95, 0.05), np.arange(-0.95, 0.95, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    walls = [(x, y) for x in np.arange(-2.95, 2.95, 0.05) for y in (-1.0, 1.0)] + \
+            [(-2.95, y) for y in np.arange(-0.95, 0.95, 0.05) if abs(y) > 0.25]
+    for _ in range(5):
+        grid.mark_obstacles(np.array(walls))
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    assert DecisionConfig().min_frontier_cells == 10
+
+    def target_x(**kw):
+        ctx = DecisionContext(ikg, GoalDescription("Pillow"), lambda c: 0.0, (-1.5, 0.0), grid,
+                              DecisionConfig(**kw), MutualNearestNeighbourMatcher())
+        return explore_nearest_frontier(ctx).target_xy[0]
+
+    assert target_x() > 2.5
+    assert target_x(min_frontier_cells=3) < -2.5
