@@ -24,3 +24,4 @@ depth:
 robot_size_m: 0.2
 threads: 0
 appearance: true           # colour histograms (instance + surround) per observation and goal (core/appearance.py)
+goal_max_depth_m: 1.5       # with the goal image's depth: farther detections are not the goal (0: depth unused)

@@ -41,3 +41,4 @@ evaluation:
   perception: gt          # gt, noisy or onnx (ONNX detector on the RGB image)
   pictures: 10
   agent_seed: 0
+  goal_depth: true        # DGN agents see the goal image's depth too (goal choice); false: RGB only, as the paper

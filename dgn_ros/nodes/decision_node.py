@@ -456,7 +456,7 @@ class DecisionNode(Node):
         fallback = self.get_parameter("goal_category").value  # may be changed per goal
         reason = "describe_goal_image is not available"
         if self.describe_client.wait_for_service(timeout_sec=min(2.0, p["describe_timeout_s"])):
-            req = DescribeGoalImage.Request(image=goal.goal_image)
+            req = DescribeGoalImage.Request(image=goal.goal_image, depth=goal.goal_depth)
             if goal.has_camera_info:
                 req.camera_info = goal.camera_info
             resp = self._call(self.describe_client, req, p["describe_timeout_s"])

@@ -16,7 +16,9 @@ stamp ("stale TF" / "stale pose") is skipped with one warning, reported as WARN 
 /diagnostics. NaN/inf depth pixels are treated as invalid (like 0): such a
 frame is still processed, from its valid pixels only (counted as ``frames_with_invalid_depth``).
 
-Serves ``describe_goal_image``. With the ground_truth backend the goal image is segmented with
+Serves ``describe_goal_image``; the request's optional aligned depth (16UC1 mm or 32FC1 m, the
+goal image's size) lets the goal choice prefer what is near and the object standing on a
+surface (dgn_ros/perception/goal.py). With the ground_truth backend the goal image is segmented with
 ``sim/goal_instance_ids`` (latched by sim_node, same stamp as the goal image; a request image
 with a zero stamp takes the latest goal ids).
 
@@ -363,6 +365,13 @@ class PerceptionNode(Node):
     def on_describe(self, request, response):
         try:
             rgb = color_to_rgb(request.image, "goal image")
+            goal_depth = None
+            if len(request.depth.data):     # optional: empty when the goal has none
+                goal_depth = depth_to_metres(request.depth, "goal depth image", max_m=1e9)
+                if goal_depth.shape != rgb.shape[:2]:
+                    raise FrameError(f"goal depth image is {goal_depth.shape[1]}x"
+                                     f"{goal_depth.shape[0]}, the goal image "
+                                     f"{rgb.shape[1]}x{rgb.shape[0]}")
         except FrameError as exc:
             response.success = False
             response.message = str(exc)
@@ -384,7 +393,7 @@ class PerceptionNode(Node):
         saved = self.perception.detector
         self.perception.detector = detector
         try:
-            goal = self.perception.describe_goal(rgb)
+            goal = self.perception.describe_goal(rgb, goal_depth)
         except ValueError as exc:
             response.success = False
             response.message = f"describe_goal_image failed: {exc}"

@@ -296,6 +296,8 @@ class SimNode(Node):
                                              self.params["camera_frame"])
         response.goal_camera_info = camera_info_from_k(goal.K, w, h, self.goal_stamp,
                                                        self.params["camera_frame"])
+        response.goal_depth = array_to_image(depth_to_millimetres(goal.depth_m), "16UC1",
+                                             self.goal_stamp, self.params["camera_frame"])
         start = PoseStamped()
         start.header.frame_id = "map"
         start.header.stamp = self.goal_stamp

@@ -90,6 +90,9 @@ class PerceptionConfig:
     #: around it (dgn_ros/core/appearance.py), so that the goal instance is told from other
     #: instances of its category and from copies of its asset.
     appearance: bool = True
+    #: With the goal image's depth: detections farther than this are not the goal unless
+    #: nothing nearer qualifies (dgn_ros/perception/goal.py; 0: the depth is not used).
+    goal_max_depth_m: float = field(default=1.5, metadata=value_range(0.0, 100.0))
 
 
 def load_perception_config(path: str | os.PathLike | None = None,

@@ -14,6 +14,20 @@ simulator agents so that both pick the same goal:
    types, which are also the episodes' goal vocabulary);
 3. then the detection nearest the centre (mask: horizontal distance of its centroid to the
    central column; box: distance of its centre to the image centre); then the score.
+
+With the goal image's depth (an RGB-D camera's goal image; ``GoalCandidate.depth_m``, the
+median depth of the detection), two more cues, because the goal image is taken close to its
+goal and the central column often holds both the goal and what it stands on or stands before:
+
+4. a detection farther than ``max_depth_m`` is not the goal (a teddy bear on a bed across the
+   room behind the bed that was photographed), unless nothing nearer qualifies;
+5. a mask whose centroid lies within ``width / 16`` of the central column counts even when
+   its columns miss it (a fork beside the centre of a table), and among the qualifying
+   detections of the winner's kind whose centroids lie within ``width / 50`` of the winner's
+   offset, the one of the fewest pixels wins: the object on the surface (the bowl, not the
+   table under it). Driving to the bowl reaches the table; driving to the table's middle
+   missed the bowl at its end (dev-27-0). On the dev episodes' goal images this picks the
+   target instance in 259 of 274 against 246 by rules 1-3 alone.
 """
 
 from __future__ import annotations
@@ -32,24 +46,72 @@ class GoalCandidate:
     box_xyxy: Sequence[float]
     mask: np.ndarray | None = None
     score: float = 1.0
+    #: median depth of the detection in metres (the goal image's depth); None without one
+    depth_m: float | None = None
+
+
+#: Default ``max_depth_m``: goal images are taken within about 1 m of the goal (the evaluation
+#: takes them within 1 m of its footprint, so its middle is seen up to about 1.5 m away).
+GOAL_MAX_DEPTH_M = 1.5
+#: Rule 5's tolerances, as fractions of the image width.
+_NEAR_CENTRE = 1.0 / 16.0
+_SAME_OFFSET = 1.0 / 50.0
 
 
 def choose_goal(candidates: Sequence[GoalCandidate], width: int, height: int,
-                preferred: Iterable[str] = (), min_pixels: int = 20) -> int | None:
-    """Index of the goal among ``candidates`` (see the module docstring), or None."""
+                preferred: Iterable[str] = (), min_pixels: int = 20,
+                max_depth_m: float = GOAL_MAX_DEPTH_M) -> int | None:
+    """Index of the goal among ``candidates`` (see the module docstring), or None.
+
+    Rules 4 and 5 apply when any candidate has a depth and ``max_depth_m`` > 0."""
     preferred = frozenset(preferred)
-    best, best_key = None, None
+    with_depth = max_depth_m > 0 and any(c.depth_m is not None for c in candidates)
+    rows: list[tuple[int, tuple, int]] = []   # (index, key, pixels) of those that qualify
     for i, cand in enumerate(candidates):
         if cand.mask is not None:
             cols = np.nonzero(cand.mask)[1]
-            if cols.size < min_pixels or not cols.min() <= width // 2 <= cols.max():
+            if cols.size < min_pixels:
                 continue
-            centred, offset = True, abs(float(cols.mean()) - 0.5 * width)
+            offset = abs(float(cols.mean()) - 0.5 * width)
+            straddles = bool(cols.min() <= width // 2 <= cols.max())
+            if not (straddles or (with_depth and offset <= _NEAR_CENTRE * width)):
+                continue
+            centred, pixels = True, int(cols.size)
         else:
             x0, y0, x1, y1 = (float(v) for v in cand.box_xyxy)
             centred = x0 <= width / 2 <= x1 and y0 <= height / 2 <= y1
             offset = float(np.hypot(0.5 * (x0 + x1 - width), 0.5 * (y0 + y1 - height)))
+            pixels = int(max(x1 - x0, 0.0) * max(y1 - y0, 0.0))
         key = (centred, cand.category in preferred, -offset, float(cand.score))
-        if best_key is None or key > best_key:
-            best, best_key = i, key
-    return best
+        rows.append((i, key, pixels))
+    if with_depth:
+        near = [r for r in rows if candidates[r[0]].depth_m is None
+                or candidates[r[0]].depth_m <= max_depth_m]
+        rows = near or rows
+    if not rows:
+        return None
+    best, best_key, _ = max(rows, key=lambda r: r[1])
+    if not with_depth:
+        return best
+    alike = [r for r in rows if r[1][:2] == best_key[:2]
+             and -r[1][2] <= -best_key[2] + _SAME_OFFSET * width]
+    return min(alike, key=lambda r: (r[2], r[0]))[0]
+
+
+def detection_depth_m(depth_m: np.ndarray | None, mask: np.ndarray | None,
+                      box_xyxy: Sequence[float]) -> float | None:
+    """Median depth (metres) of a detection's mask (else its box) in an aligned depth image
+    in metres; None without a depth image or without a valid (finite, positive) pixel."""
+    if depth_m is None:
+        return None
+    depth = np.asarray(depth_m, dtype=np.float64)
+    if mask is not None and mask.shape == depth.shape[:2]:
+        values = depth[mask]
+    else:
+        h, w = depth.shape[:2]
+        x0, y0, x1, y1 = (float(v) for v in box_xyxy)
+        c0, c1 = int(np.clip(np.floor(x0), 0, w)), int(np.clip(np.ceil(x1), 0, w))
+        r0, r1 = int(np.clip(np.floor(y0), 0, h)), int(np.clip(np.ceil(y1), 0, h))
+        values = depth[r0:r1, c0:c1].ravel()
+    values = values[np.isfinite(values) & (values > 0)]
+    return float(np.median(values)) if values.size else None

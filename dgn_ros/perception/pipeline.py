@@ -136,19 +136,27 @@ class InstancePerception:
         idx = [self._index.get(o.category, -1) for o in observations]
         return external_features(pos, idx, len(self.categories), self.config.robot_size_m)
 
-    def describe_goal(self, rgb: np.ndarray) -> GoalImageDescription:
+    def describe_goal(self, rgb: np.ndarray, depth_m: np.ndarray | None = None
+                      ) -> GoalImageDescription:
         """The goal image's target: category, detection, keypoints inside it (F_int), its
         colour histogram and that of its surroundings.
 
         The target is chosen by :func:`dgn_ros.perception.goal.choose_goal` (the detection the
         image faces, preferring COCO-covered categories), the same rule the simulator agents
-        use. Its keypoints are those inside its box (mask); with no mapped detection the
-        category and detection are None, the keypoints are all of the image's and the
-        histogram is empty.
+        use; with the goal image's aligned depth in metres (``depth_m``, 0 or NaN where
+        invalid) the rule also prefers what is within ``goal_max_depth_m`` and, of the
+        detections the image faces, the object standing on the surface. Its keypoints are
+        those inside its box (mask); with no mapped detection the category and detection are
+        None, the keypoints are all of the image's and the histogram is empty. Raises
+        ValueError for a depth image of another size than ``rgb``.
         """
         from dgn_ros.core.vocabulary import COCO_TO_THOR
-        from dgn_ros.perception.goal import GoalCandidate, choose_goal
+        from dgn_ros.perception.goal import GoalCandidate, choose_goal, detection_depth_m
 
+        if depth_m is not None and np.asarray(depth_m).shape[:2] != rgb.shape[:2]:
+            raise ValueError(f"goal depth is {np.asarray(depth_m).shape[1]}x"
+                             f"{np.asarray(depth_m).shape[0]}, the goal image "
+                             f"{rgb.shape[1]}x{rgb.shape[0]}")
         detections = self.detector.detect(rgb)
         kps = self.extractor.extract(rgb) if self.extractor is not None else None
         h, w = rgb.shape[:2]
@@ -157,8 +165,11 @@ class InstancePerception:
             category = coco_to_thor(det.label, frozenset(self.categories))
             if category is not None:
                 mapped.append((det, category))
-        pick = choose_goal([GoalCandidate(c, d.box_xyxy, d.mask, d.score) for d, c in mapped],
-                           w, h, preferred=COCO_TO_THOR.values())
+        pick = choose_goal([GoalCandidate(c, d.box_xyxy, d.mask, d.score,
+                                          detection_depth_m(depth_m, d.mask, d.box_xyxy))
+                            for d, c in mapped],
+                           w, h, preferred=COCO_TO_THOR.values(),
+                           max_depth_m=self.config.goal_max_depth_m)
         no_app = np.zeros(0, np.float32)
         if pick is None:
             points = kps.points if kps is not None else np.zeros((0, 2), np.float32)
@@ -176,8 +187,8 @@ class InstancePerception:
                             ) -> tuple[str | None, np.ndarray, np.ndarray]:
         """The goal image's target category and keypoints (F_int of the target); see
         :meth:`describe_goal`, which also gives the detection and the colour histogram.
-        ``depth`` is accepted for symmetry and not needed."""
-        d = self.describe_goal(rgb)
+        ``depth``: the goal image's aligned depth in metres, optional."""
+        d = self.describe_goal(rgb, depth)
         return d.category, d.keypoints, d.descriptors
 
 

@@ -134,6 +134,10 @@ class EvaluationConfig:
     #: DGN core config YAML of the DGN agents ("" = the shipped config/dgn.yaml); relative
     #: paths are relative to the working directory
     dgn_config: str = ""
+    #: the DGN agents see the goal image's depth too (the goal choice's cues of what is near
+    #: and of the object on a surface, dgn_ros/perception/goal.py); false: the RGB image
+    #: alone, as in the paper
+    goal_depth: bool = True
 
     def validate(self, where: str) -> None:
         _at_least(where, "workers", self.workers, 1)

@@ -44,21 +44,25 @@ def _shared_ekg() -> ExternalKnowledgeGraph:
     return _EKG
 
 
-def goal_detection(frame: Frame, perception) -> Detection | None:
+def goal_detection(frame: Frame, perception, use_depth: bool = True) -> Detection | None:
     """The goal's detection in the goal image (its category, and its pixels for F_int).
 
     The rule is :func:`dgn_ros.perception.goal.choose_goal`, shared with perception_node's
     ``describe_goal_image``: the object the goal image faces (the goal image is taken facing
     the goal's centre), COCO-covered categories first - not the largest detection, which is
-    often the surface the goal stands on. None when nothing qualifies (the agent then knows
-    no goal: it is never told the episode's category).
+    often the surface the goal stands on. With ``use_depth`` the goal image's depth is used
+    too (the rule's cues 4 and 5: what is near, and the object on the surface). None when
+    nothing qualifies (the agent then knows no goal: it is never told the episode's category).
     """
-    from dgn_ros.perception.goal import GoalCandidate, choose_goal
+    from dgn_ros.perception.goal import GoalCandidate, choose_goal, detection_depth_m
 
     h, w = frame.rgb.shape[:2]
     dets = perception.detect(frame)
-    pick = choose_goal([GoalCandidate(d.category, d.bbox, d.mask, d.score) for d in dets], w, h,
-                       preferred=COCO_TO_THOR.values(), min_pixels=_MIN_GOAL_PIXELS)
+    cands = [GoalCandidate(d.category, d.bbox, d.mask, d.score,
+                           detection_depth_m(frame.depth_m, d.mask, d.bbox) if use_depth
+                           else None) for d in dets]
+    pick = choose_goal(cands, w, h, preferred=COCO_TO_THOR.values(),
+                       min_pixels=_MIN_GOAL_PIXELS)
     return None if pick is None else dets[pick]
 
 
@@ -68,8 +72,8 @@ def goal_category(frame: Frame, perception) -> str | None:
     return det.category if det is not None else None
 
 
-def goal_description(frame: Frame, perception, min_keypoints: int = 1
-                     ) -> GoalDescription | None:
+def goal_description(frame: Frame, perception, min_keypoints: int = 1,
+                     use_depth: bool = True) -> GoalDescription | None:
     """What the navigator looks for: the goal image's category and F_int (Sec. III-A.1).
 
     F_int is the keypoints of the goal image inside the goal detection's mask (box in onnx
@@ -80,7 +84,7 @@ def goal_description(frame: Frame, perception, min_keypoints: int = 1
     goal (it never falls back to the episode's true category, which would leak ground truth
     into the onnx and noisy modes).
     """
-    det = goal_detection(frame, perception)
+    det = goal_detection(frame, perception, use_depth)
     if det is None:
         return None
     category = det.category
@@ -100,19 +104,21 @@ class DGNAgent:
     needs_frames = True
 
     def __init__(self, perception, variant: str, sim_step_m: float, sim_rotate_deg: float,
-                 dgn_config: str = ""):
+                 dgn_config: str = "", goal_depth: bool = True):
         overrides = {"navigator": VARIANTS[variant],
                      "planning": {"move_step_m": sim_step_m, "rotate_step_deg": sim_rotate_deg}}
         cfg = load_dgn_config(dgn_config or None, overrides=overrides)
         # each agent gets a private copy of the EKG: online updates stay within one run
         self.navigator = Navigator(cfg, ExternalKnowledgeGraph.from_dict(_shared_ekg().to_dict()))
         self.perception = perception
+        self.goal_depth = goal_depth
 
     def reset(self, episode: Episode, goal_frame: Frame | None) -> None:
         assert goal_frame is not None
         self.navigator.reset()
         self.goal = goal_description(goal_frame, self.perception,
-                                     self.navigator.cfg.decision.goal_min_matches)
+                                     self.navigator.cfg.decision.goal_min_matches,
+                                     use_depth=self.goal_depth)
         if self.goal is None:
             # nothing recognised in the goal image: the episode ends at once, unsuccessful
             self.goal_category = ""
@@ -138,5 +144,5 @@ def register(register_agent: Callable) -> list[str]:
     for name in VARIANTS:
         register_agent(name, lambda ctx, name=name: DGNAgent(
             ctx.perception, name, ctx.config.simulator.step_m, ctx.config.simulator.rotate_deg,
-            ctx.config.evaluation.dgn_config))
+            ctx.config.evaluation.dgn_config, ctx.config.evaluation.goal_depth))
     return list(VARIANTS)

@@ -182,7 +182,8 @@ def _navigate(args, ep, outcome, episodes_file, env, graph, out: Path) -> int:
                                            poses[-1][1] - ep.start[1]) < 1e-3, 30,
               "odometry at the episode's start")
         start_index = len(poses) - 1
-        goal = NavigateToImage.Goal(goal_image=resp.goal_image, has_camera_info=True,
+        goal = NavigateToImage.Goal(goal_image=resp.goal_image, goal_depth=resp.goal_depth,
+                                    has_camera_info=True,
                                     camera_info=resp.goal_camera_info, max_steps=ep.max_steps)
 
         def on_feedback(msg):

@@ -1,12 +1,15 @@
 """dgn-navigate: send a goal image to the decision node and print feedback and the result.
 
-    dgn-navigate --image goal.png [--camera-info cam.yaml] [--max-steps N] [--timeout S]
+    dgn-navigate --image goal.png [--depth goal_depth.png] [--camera-info cam.yaml]
+                 [--max-steps N] [--timeout S]
 
 Prints one line per feedback message (``step N state ... subtarget ...``) and the result line
 ``result: success=... steps=... path_length=... message=...``. Exit code 0 when the decision
 node reports success, 1 on failure (no success, aborted, canceled, timeout, no server), 2 for a
 bad argument (missing or unreadable image, bad camera-info YAML). ``--camera-info`` takes the
-ROS camera calibration YAML (image_width, image_height, camera_matrix.data).
+ROS camera calibration YAML (image_width, image_height, camera_matrix.data). ``--depth`` takes
+the goal image's aligned depth as a 16-bit PNG in millimetres (what a RealSense records): the
+goal choice then prefers what is near (describe_goal_image).
 """
 
 from __future__ import annotations
@@ -37,6 +40,27 @@ def read_goal_image(path: str) -> np.ndarray:
     return np.ascontiguousarray(img[..., ::-1])
 
 
+def read_goal_depth(path: str, width: int, height: int) -> np.ndarray:
+    """The goal image's depth as (H, W) uint16 millimetres; ToolError naming the file when it
+    cannot be read, is not 16-bit single-channel or is not the goal image's size."""
+    import cv2
+
+    p = Path(path)
+    if not p.is_file():
+        raise ToolError(f"{path}: goal depth image does not exist")
+    data = np.fromfile(str(p), dtype=np.uint8)
+    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if img is None:
+        raise ToolError(f"{path}: not a readable image (16-bit PNG expected)")
+    if img.dtype != np.uint16 or img.ndim != 2:
+        raise ToolError(f"{path}: a depth image must be 16-bit single-channel (millimetres), "
+                        f"got {img.dtype} with {1 if img.ndim == 2 else img.shape[2]} channels")
+    if img.shape != (height, width):
+        raise ToolError(f"{path}: is {img.shape[1]}x{img.shape[0]} but the goal image is "
+                        f"{width}x{height}")
+    return np.ascontiguousarray(img)
+
+
 def read_camera_info(path: str, width: int, height: int):
     """A sensor_msgs/CameraInfo from a ROS calibration YAML, checked against the image size."""
     import yaml
@@ -61,6 +85,7 @@ def read_camera_info(path: str, width: int, height: int):
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     ap.add_argument("--image", required=True, help="goal image (PNG/JPEG)")
+    ap.add_argument("--depth", help="aligned depth of the goal image (16-bit PNG, millimetres)")
     ap.add_argument("--camera-info", help="ROS calibration YAML of the goal image")
     ap.add_argument("--max-steps", type=int, default=0, help="step budget (0: node default)")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds to wait for the result")
@@ -74,6 +99,7 @@ def navigate(args) -> int:
     rgb = read_goal_image(args.image)
     info = read_camera_info(args.camera_info, rgb.shape[1], rgb.shape[0]) \
         if args.camera_info else None
+    depth = read_goal_depth(args.depth, rgb.shape[1], rgb.shape[0]) if args.depth else None
     if args.max_steps < 0:
         raise ToolError("--max-steps must be >= 0")
     import rclpy
@@ -94,6 +120,8 @@ def navigate(args) -> int:
                                     max_steps=int(args.max_steps))
         if info is not None:
             goal.has_camera_info, goal.camera_info = True, info
+        if depth is not None:
+            goal.goal_depth = array_to_image(depth, "16UC1")
 
         def on_feedback(msg):
             f = msg.feedback

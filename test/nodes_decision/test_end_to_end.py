@@ -102,7 +102,8 @@ def test_graph_success_rate_matches_in_process(in_process, procs, ros_env, clien
         wait_until(lambda: poses and math.hypot(poses[-1][0] - ep.start[0],
                                                 poses[-1][1] - ep.start[1]) < 1e-3,
                    30, "odometry at the episode's start")
-        goal = NavigateToImage.Goal(goal_image=resp.goal_image, has_camera_info=True,
+        goal = NavigateToImage.Goal(goal_image=resp.goal_image, goal_depth=resp.goal_depth,
+                                    has_camera_info=True,
                                     camera_info=resp.goal_camera_info, max_steps=ep.max_steps)
         handle = wait_future(action.send_goal_async(goal), 30)
         assert handle.accepted

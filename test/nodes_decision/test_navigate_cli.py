@@ -29,6 +29,15 @@ def test_missing_and_unreadable_image(ros_env, tmp_path):
                    "camera_matrix: {data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\n")
     r = run(["--image", str(img), "--camera-info", str(cam)], ros_env)
     assert r.returncode == 2 and "describes 32x48 but the goal image is 64x48" in r.stderr
+    # the optional goal depth: 16-bit single-channel millimetres of the goal image's size
+    r = run(["--image", str(img), "--depth", str(tmp_path / "nod.png")], ros_env)
+    assert r.returncode == 2 and "nod.png: goal depth image does not exist" in r.stderr
+    r = run(["--image", str(img), "--depth", str(img)], ros_env)       # 8-bit colour
+    assert r.returncode == 2 and "must be 16-bit single-channel" in r.stderr
+    small = tmp_path / "d.png"
+    cv2.imwrite(str(small), np.full((24, 32), 900, np.uint16))
+    r = run(["--image", str(img), "--depth", str(small)], ros_env)
+    assert r.returncode == 2 and "is 32x24 but the goal image is 64x48" in r.stderr
 
 
 def test_no_server_is_a_failure(ros_env, tmp_path):
@@ -48,7 +57,10 @@ def test_navigate_prints_feedback_and_result(procs, ros_env, client_node, tmp_pa
     sim.publish_frame()
     img = tmp_path / "g.png"
     cv2.imwrite(str(img), np.zeros((48, 64, 3), np.uint8))
-    r = run(["--image", str(img), "--max-steps", "30", "--timeout", "60"], ros_env, 90)
+    depth = tmp_path / "gd.png"
+    cv2.imwrite(str(depth), np.full((48, 64), 1200, np.uint16))
+    r = run(["--image", str(img), "--depth", str(depth), "--max-steps", "30", "--timeout", "60"],
+            ros_env, 90)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "step 0 state describing_goal" in r.stdout
     assert "result: success=true" in r.stdout

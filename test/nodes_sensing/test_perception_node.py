@@ -93,6 +93,18 @@ def test_ground_truth_observations_from_sim_and_goal_description(ros_env, procs,
     assert len(ans.descriptors) == ans.descriptor_size * len(ans.keypoints) // 2
     assert len(ans.appearance) == HISTOGRAM_SIZE and sum(ans.appearance) >= 30
     assert len(ans.surround) == HISTOGRAM_SIZE and sum(ans.surround) > 0
+    # ... also with its aligned depth (sim/load_episode gives it, 16UC1 millimetres)
+    assert (res.goal_depth.encoding, res.goal_depth.width, res.goal_depth.height) == \
+        ("16UC1", WIDTH, HEIGHT)
+    req.depth = res.goal_depth
+    ans = probe.call(DescribeGoalImage, "describe_goal_image", req)
+    assert ans.success and ans.category == episodes[1].target_category, ans.message
+    # a depth image of another size than the goal image: a clear error, the node goes on
+    from dgn_ros.nodes.ros_conversions import array_to_image
+    req.depth = array_to_image(np.full((HEIGHT // 2, WIDTH // 2), 900, np.uint16), "16UC1")
+    ans = probe.call(DescribeGoalImage, "describe_goal_image", req)
+    assert not ans.success and ans.message == (
+        f"goal depth image is {WIDTH // 2}x{HEIGHT // 2}, the goal image {WIDTH}x{HEIGHT}")
     assert perception.popen.poll() is None and sim.popen.poll() is None
 
 

@@ -1,6 +1,7 @@
 """The goal-detection rule shared by perception_node and the simulator agents."""
 
 import numpy as np
+import pytest
 
 from dgn_ros.perception.goal import GoalCandidate, choose_goal
 
@@ -39,3 +40,47 @@ def test_boxes_without_masks():
     c = GoalCandidate("Vase", (0, 0, 20, 20), None, 0.9)
     d = GoalCandidate("Cup", (120, 40, 140, 60), None, 0.5)
     assert choose_goal([c, d], w, h, preferred={"Vase", "Cup"}) == 1
+
+
+def test_with_the_goal_depth_the_object_on_the_surface_and_what_is_near_win():
+    """Rules 4 and 5: the goal image's depth. A bowl whose columns miss the centre by a few
+    pixels, on a table whose columns hold it: without depth the table, with depth the bowl
+    (dev-27-0 drove to the table's middle and stopped 1.06 m from the bowl). A remote whose
+    centroid is a pixel farther from the centre than the table's under it: with depth the
+    smaller wins. A teddy bear 2 m away centred above the bed 1 m away loses to the bed;
+    with nothing near enough the other rules still pick one."""
+    w, h = 160, 120
+    pref = {"DiningTable", "Bowl", "RemoteControl", "Bed", "TeddyBear"}
+
+    def cand(cat, x0, x1, y0, y1, depth=None):
+        return GoalCandidate(cat, (x0, y0, x1, y1), _mask(w, h, x0, x1, y0, y1), 0.9, depth)
+
+    table, bowl = cand("DiningTable", 10, 130, 60, 120), cand("Bowl", 82, 92, 50, 60)
+    assert choose_goal([table, bowl], w, h, preferred=pref) == 0
+    table, bowl = cand("DiningTable", 10, 130, 60, 120, 0.6), cand("Bowl", 82, 92, 50, 60, 0.9)
+    assert choose_goal([table, bowl], w, h, preferred=pref) == 1
+    assert choose_goal([table, bowl], w, h, preferred=pref, max_depth_m=0.0) == 0   # off
+    table, remote = cand("DiningTable", 10, 150, 60, 120), cand("RemoteControl", 76, 82, 55, 60)
+    assert choose_goal([table, remote], w, h, preferred=pref) == 0
+    table, remote = (cand("DiningTable", 10, 150, 60, 120, 0.5),
+                     cand("RemoteControl", 76, 82, 55, 60, 0.8))
+    assert choose_goal([table, remote], w, h, preferred=pref) == 1
+    bed, bear = cand("Bed", 0, 150, 50, 120, 1.0), cand("TeddyBear", 76, 84, 30, 45, 2.0)
+    assert choose_goal([bed, bear], w, h, preferred=pref) == 0
+    assert choose_goal([bed, bear], w, h, preferred=pref, max_depth_m=2.5) == 1
+    assert choose_goal([cand("TeddyBear", 76, 84, 30, 45, 3.0)], w, h, preferred=pref) == 0
+
+
+def test_detection_depth_is_the_median_of_valid_pixels():
+    from dgn_ros.perception.goal import detection_depth_m
+
+    depth = np.full((40, 60), 2.0, np.float32)
+    depth[10:20, 10:20] = 0.8
+    depth[10:12, 10:20] = np.nan                 # invalid pixels do not count
+    depth[12, 10:20] = 0.0
+    mask = np.zeros((40, 60), bool)
+    mask[10:20, 10:20] = True
+    assert detection_depth_m(depth, mask, (10, 10, 20, 20)) == pytest.approx(0.8)
+    assert detection_depth_m(depth, None, (10, 10, 20, 20)) == pytest.approx(0.8)   # the box
+    assert detection_depth_m(None, mask, (10, 10, 20, 20)) is None
+    assert detection_depth_m(np.zeros((40, 60)), mask, (10, 10, 20, 20)) is None

@@ -115,3 +115,28 @@ def test_config_errors_name_the_key(tmp_path):
     bad.write_text("detector: [1, 2]\n")
     with pytest.raises(ConfigError, match="detector must be a mapping"):
         load_perception_config(bad)
+
+
+def test_the_goal_depth_picks_the_object_on_the_surface():
+    """describe_goal with the goal image's depth (perception_node's describe_goal_image with
+    a depth in the request): the bowl on the table instead of the table; a depth image of
+    another size is an error naming both sizes."""
+    seg = np.zeros((120, 160), np.int32)
+    seg[60:120, 10:130] = 1                      # the table, its columns hold the centre
+    seg[50:60, 82:92] = 2                        # the bowl on it, a little off the centre
+    det = GroundTruthSegmentationDetector({1: "DiningTable", 2: "Bowl"}, min_pixels=20)
+
+    class Fixed:
+        name = det.name
+
+        def detect(self, rgb, segmentation=None):
+            return det.detect(rgb, segmentation=seg)
+
+    perc = InstancePerception(Fixed(), None, CameraIntrinsics.from_fov(160, 120, 90))
+    rgb = np.full((120, 160, 3), 90, np.uint8)
+    depth = np.where(seg == 2, 0.9, 0.6).astype(np.float32)
+    assert perc.describe_goal(rgb).category == "DiningTable"
+    assert perc.describe_goal(rgb, depth).category == "Bowl"
+    assert perc.describe_goal_image(rgb, depth)[0] == "Bowl"
+    with pytest.raises(ValueError, match="goal depth is 80x60, the goal image 160x120"):
+        perc.describe_goal(rgb, depth[::2, ::2])
