@@ -26,7 +26,8 @@ Design (decided for issue 6):
   is called after each goal when that service exists (never fails a goal). On a robot that
   keeps its map the goal also starts from ikg_node's IKG (``resume_ikg``, ``ikg/get``).
 
-Goal: the goal image is described by perception_node's ``describe_goal_image`` service; when
+Goal: the goal image (with the goal's optional ``goal_depth``, which lets the goal choice
+prefer what is near) is described by perception_node's ``describe_goal_image`` service; when
 that service is absent (or fails) the parameter ``goal_category`` is used instead, and without
 it the goal is aborted. Then the lock-step loop: wait for the observation array of the current
 frame (stamp newer than the frame used for the previous action, with a depth image of the

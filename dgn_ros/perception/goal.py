@@ -19,8 +19,8 @@ With the goal image's depth (an RGB-D camera's goal image; ``GoalCandidate.depth
 median depth of the detection), two more cues, because the goal image is taken close to its
 goal and the central column often holds both the goal and what it stands on or stands before:
 
-4. a detection farther than ``max_depth_m`` is not the goal (a teddy bear on a bed across the
-   room behind the bed that was photographed), unless nothing nearer qualifies;
+4. a detection farther than ``max_depth_m`` is not the goal (a teddy bear 2 m away, seen
+   above the bed the image was taken of), unless nothing nearer qualifies;
 5. a mask whose centroid lies within ``width / 16`` of the central column counts even when
    its columns miss it (a fork beside the centre of a table), and among the qualifying
    detections of the winner's kind whose centroids lie within ``width / 50`` of the winner's
