@@ -26,17 +26,25 @@ from dgn_ros.tools.cli import ToolError, run_tool, strip_ros_args
 PROG = "dgn-navigate"
 
 
-def read_goal_image(path: str) -> np.ndarray:
-    """The goal image as (H, W, 3) uint8 RGB; ToolError naming the file when it cannot be."""
+def _decode_image_file(path: str, flags: int, what: str, expected: str) -> np.ndarray:
+    """The decoded image file; ToolError naming the file when it is missing or unreadable."""
     import cv2
 
     p = Path(path)
     if not p.is_file():
-        raise ToolError(f"{path}: goal image does not exist")
+        raise ToolError(f"{path}: {what} does not exist")
     data = np.fromfile(str(p), dtype=np.uint8)
-    img = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
+    img = cv2.imdecode(data, flags) if data.size else None
     if img is None:
-        raise ToolError(f"{path}: not a readable image (PNG/JPEG expected)")
+        raise ToolError(f"{path}: not a readable image ({expected} expected)")
+    return img
+
+
+def read_goal_image(path: str) -> np.ndarray:
+    """The goal image as (H, W, 3) uint8 RGB; ToolError naming the file when it cannot be."""
+    import cv2
+
+    img = _decode_image_file(path, cv2.IMREAD_COLOR, "goal image", "PNG/JPEG")
     return np.ascontiguousarray(img[..., ::-1])
 
 
@@ -45,13 +53,7 @@ def read_goal_depth(path: str, width: int, height: int) -> np.ndarray:
     cannot be read, is not 16-bit single-channel or is not the goal image's size."""
     import cv2
 
-    p = Path(path)
-    if not p.is_file():
-        raise ToolError(f"{path}: goal depth image does not exist")
-    data = np.fromfile(str(p), dtype=np.uint8)
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    if img is None:
-        raise ToolError(f"{path}: not a readable image (16-bit PNG expected)")
+    img = _decode_image_file(path, cv2.IMREAD_UNCHANGED, "goal depth image", "16-bit PNG")
     if img.dtype != np.uint16 or img.ndim != 2:
         raise ToolError(f"{path}: a depth image must be 16-bit single-channel (millimetres), "
                         f"got {img.dtype} with {1 if img.ndim == 2 else img.shape[2]} channels")
