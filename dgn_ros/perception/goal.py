@@ -100,18 +100,16 @@ def choose_goal(candidates: Sequence[GoalCandidate], width: int, height: int,
 
 def detection_depth_m(depth_m: np.ndarray | None, mask: np.ndarray | None,
                       box_xyxy: Sequence[float]) -> float | None:
-    """Median depth (metres) of a detection's mask (else its box) in an aligned depth image
-    in metres; None without a depth image or without a valid (finite, positive) pixel."""
+    """Median depth (metres) of a detection in an aligned depth image in metres (0 or NaN
+    where invalid), by the rule observations use (:func:`~dgn_ros.perception.backprojection.
+    robust_depth`: the mask's valid pixels, else the box's central half); None without a depth
+    image or with too few valid pixels."""
+    from dgn_ros.perception.backprojection import robust_depth
+
     if depth_m is None:
         return None
     depth = np.asarray(depth_m, dtype=np.float64)
-    if mask is not None and mask.shape == depth.shape[:2]:
-        values = depth[mask]
-    else:
-        h, w = depth.shape[:2]
-        x0, y0, x1, y1 = (float(v) for v in box_xyxy)
-        c0, c1 = int(np.clip(np.floor(x0), 0, w)), int(np.clip(np.ceil(x1), 0, w))
-        r0, r1 = int(np.clip(np.floor(y0), 0, h)), int(np.clip(np.ceil(y1), 0, h))
-        values = depth[r0:r1, c0:c1].ravel()
-    values = values[np.isfinite(values) & (values > 0)]
-    return float(np.median(values)) if values.size else None
+    depth = np.where(depth > 0, depth, np.nan)
+    if mask is not None and mask.shape != depth.shape:
+        mask = None
+    return robust_depth(depth, box_xyxy, mask)
