@@ -77,5 +77,6 @@ navigator:                        # ablations (Table III), look-around scans
   use_ikg: true
   scan_at_start: true             # a full circle on the spot before the first decision
   scan_at_frontier: false         # ... and on reaching each exploration target
+  look_at_unknown_cells: 300      # on reaching one: turn to the side whose view holds the most unknown cells, if at least this many; 0: off
   keep_instance_target: true      # a path to an instance cut short: re-planned to the same instance, not decided again
   retry_given_up_beyond_m: 3.0    # a given-up exploration target is tried again once the robot is this far from where it gave up; 0: never

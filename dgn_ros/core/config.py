@@ -227,6 +227,12 @@ class NavigatorConfig:
     scan_at_start: bool = True
     #: The same scan on reaching each exploration (frontier) target.
     scan_at_frontier: bool = False
+    #: On reaching an exploration target, turn toward the heading (left, right or behind with
+    #: 90-degree turns) whose view holds the most unknown map cells before deciding, when it
+    #: holds at least this many (0: off; counted along 32 rays to the map's ``max_range_m``,
+    #: OccupancyGrid.unknown_in_view). The camera sees only ahead: a room beside the frontier
+    #: reached stayed unseen, and the next frontier chosen led away from it.
+    look_at_unknown_cells: int = field(default=300, metadata=value_range(0))
     #: A path to an instance (not the goal) cut short - blocked by what the map showed on
     #: the way, or the robot off its expected pose - is planned again to the same instance
     #: instead of deciding again; False: Eq. 5 decides again each time.

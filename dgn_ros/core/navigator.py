@@ -15,7 +15,10 @@ Look-around scans (``navigator.scan_at_start`` / ``scan_at_frontier``): the came
 90-degree sector, so the robot turns on the spot through a full circle before the first decision
 of a goal (and, optionally, on reaching each frontier) - a goal standing behind the start was
 otherwise found only after a long detour. Turning adds no path length (SPL counts metres), only
-steps; a scan ends early as soon as the goal is recognised.
+steps; a scan ends early as soon as the goal is recognised. A full scan at every frontier costs
+too many steps; ``navigator.look_at_unknown_cells`` instead turns, on reaching a frontier,
+toward the one side whose view holds the most unknown map cells (a room beside the frontier
+that the robot drove past facing elsewhere), when that side holds enough of them.
 """
 
 from __future__ import annotations
@@ -71,7 +74,8 @@ class _StepState:
     idle_turns: int = 0
     last_action: str | None = None
     last_pose: tuple[float, float, float] | None = None
-    scan_turns: int = 0   # RotateLeft actions of a look-around scan still to come
+    scan_turns: int = 0   # turns of a look-around scan still to come
+    scan_action: str = "RotateLeft"   # ... and their direction
     steps: int = 0        # actions returned since set_goal
     bumps: int = 0        # moves in a row that left the robot where it stood
 
@@ -120,6 +124,7 @@ class Navigator:
         self._goal_approach_xy: tuple[float, float] | None = None
         self._step_xy: tuple[float, float] | None = None   # where the last step was decided
         self._narrow = False   # planning with narrow_passage_radius_m (see _step)
+        self._hfov: float | None = None   # the depth camera's horizontal field of view (rad)
         self._episode += 1
         rng = np.random.default_rng([self.cfg.decision.random_seed, self._episode])
         self._random_prior = dict(zip(self.ekg.categories, rng.random(len(self.ekg.categories))))
@@ -190,6 +195,8 @@ class Navigator:
                 T = np.asarray(T_map_camera, dtype=np.float64)
                 self.grid = OccupancyGrid.around(T[0, 3], T[1, 3], self.cfg.grid)
             self.grid.integrate_depth(depth_m, K, T_map_camera)
+            k = np.asarray(K, dtype=np.float64).reshape(3, 3)
+            self._hfov = 2.0 * math.atan2(0.5 * depth_m.shape[1], k[0, 0])
         known = set(self.ekg.categories)
         obs = []
         for ob in observations:
@@ -401,7 +408,7 @@ class Navigator:
                 st.scan_turns = 0  # the goal is in sight: go for it
             else:
                 st.scan_turns -= 1
-                return self._turn(pose)
+                return self._turn(pose, st.scan_action)
         replan = not st.queue or st.plan is None
         if not replan and st.expected_pose is not None:
             ex = st.expected_pose
@@ -421,7 +428,7 @@ class Navigator:
             if st.scan_turns > 0:  # a frontier reached: look around before deciding
                 st.plan = None
                 st.scan_turns -= 1
-                return self._turn(pose)
+                return self._turn(pose, st.scan_action)
         elif st.plan is not None:
             kept = self._replan_same_instance(st.plan, pose, goal_seen)
             if kept is not None:
@@ -496,12 +503,32 @@ class Navigator:
     def _full_circle_turns(self) -> int:
         return max(1, int(round(360.0 / self.cfg.planning.rotate_step_deg)))
 
-    def _turn(self, pose: tuple[float, float, float]) -> str:
+    def _turn(self, pose: tuple[float, float, float], action: str = "RotateLeft") -> str:
         p = self.cfg.planning
         st = self._state
-        st.expected_pose = apply_action(pose, "RotateLeft", p.move_step_m, p.rotate_step_deg)
-        st.last_action, st.last_pose = "RotateLeft", pose
-        return "RotateLeft"
+        st.expected_pose = apply_action(pose, action, p.move_step_m, p.rotate_step_deg)
+        st.last_action, st.last_pose = action, pose
+        return action
+
+    def _look_at_unknown(self, pose: tuple[float, float, float]) -> None:
+        """Schedule the turns toward the heading (a multiple of the rotation step away) whose
+        view holds the most unknown cells, at least ``navigator.look_at_unknown_cells`` of
+        them; fewer turns on a tie (see NavigatorConfig.look_at_unknown_cells)."""
+        need = self.cfg.navigator.look_at_unknown_cells
+        if need <= 0 or self.grid is None or self._hfov is None:
+            return
+        n = self._full_circle_turns()
+        step = math.radians(self.cfg.planning.rotate_step_deg)
+        best, best_k = need - 1, 0
+        for k in sorted(range(1, n), key=lambda k: min(k, n - k)):
+            count = self.grid.unknown_in_view(pose[:2], pose[2] + k * step, self._hfov,
+                                              self.cfg.grid.max_range_m)
+            if count > best:
+                best, best_k = count, k
+        if best_k:
+            st = self._state
+            st.scan_turns = min(best_k, n - best_k)
+            st.scan_action = "RotateLeft" if best_k <= n - best_k else "RotateRight"
 
     def _reached(self, plan: PlannedPath, pose: tuple[float, float, float],
                  closest: bool = False) -> None:
@@ -520,6 +547,9 @@ class Navigator:
             self.explored_xy.append(plan.goal_xy)
             if self.cfg.navigator.scan_at_frontier and not closest:
                 self._state.scan_turns = self._full_circle_turns() - 1
+                self._state.scan_action = "RotateLeft"
+            elif not closest:
+                self._look_at_unknown(pose)
         if dec.kind == "instance" and dec.node_id is not None and dec.node_id in self.ikg.graph:
             if dec.is_goal:
                 pos = self.ikg.node(dec.node_id)["position"]

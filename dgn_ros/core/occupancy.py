@@ -324,6 +324,29 @@ class OccupancyGrid:
 
     # ---- exploration ----------------------------------------------------------------------------
 
+    def unknown_in_view(self, xy: tuple[float, float], heading: float, hfov: float,
+                        max_range: float, rays: int = 32) -> int:
+        """Unknown cells a camera at ``xy`` facing ``heading`` (rad) would see within
+        ``hfov`` and ``max_range`` metres, counted along ``rays`` rays spread over the field of
+        view (a sample: far from the camera the rays are more than a cell apart); each ray
+        stops at the first occupied cell. Cells off the grid count as unknown."""
+        res = self.resolution
+        ang = heading + np.linspace(-0.5 * hfov, 0.5 * hfov, max(2, int(rays)))
+        steps = np.arange(0.5 * res, max_range, 0.5 * res)
+        xs = xy[0] + np.cos(ang)[:, None] * steps[None, :]
+        ys = xy[1] + np.sin(ang)[:, None] * steps[None, :]
+        cells = self.world_to_cells(np.stack([xs.ravel(), ys.ravel()], axis=1)
+                                    ).reshape(len(ang), len(steps), 2)
+        h, w = self.shape
+        inside = ((cells[..., 0] >= 0) & (cells[..., 0] < h) &
+                  (cells[..., 1] >= 0) & (cells[..., 1] < w))
+        rc = np.where(inside[..., None], cells, 0)
+        occ = self.occupied()[rc[..., 0], rc[..., 1]] & inside
+        unk = ~self.observed[rc[..., 0], rc[..., 1]] | ~inside
+        before = np.cumsum(occ, axis=1) == 0   # samples before the ray's first obstacle
+        seen = cells[before & unk]
+        return int(len(np.unique(seen, axis=0))) if len(seen) else 0
+
     def frontier_mask(self) -> np.ndarray:
         """Free cells with at least one 4-neighbour that is unknown (or off the grid)."""
         free = self.free()

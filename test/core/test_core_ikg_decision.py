@@ -764,3 +764,70 @@ def test_a_nook_smaller_than_min_frontier_cells_is_left_for_later(shipped_ekg):
 
     assert target_x() > 2.5
     assert target_x(min_frontier_cells=3) < -2.5
+
+
+def test_unknown_in_view_counts_what_the_camera_would_see():
+    """A corridor along x, walled on the north side only: looking south sees the unknown
+    beyond the corridor, looking north sees the wall, looking along it sees the corridor and
+    the unknown in the south half of the cone."""
+    grid = OccupancyGrid(0.1, (-5.0, -5.0), (100, 100))
+    xs, ys = np.meshgrid(np.arange(-4.95, 4.95, 0.05), np.arange(-0.45, 0.46, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    for _ in range(5):
+        grid.mark_obstacles(np.array([(x, 0.5) for x in np.arange(-4.95, 4.95, 0.05)]))
+    quarter = math.pi / 2
+
+    def seen(heading):
+        return grid.unknown_in_view((0.0, 0.0), heading, quarter, 5.0)
+
+    north, east, south = seen(quarter), seen(0.0), seen(-quarter)
+    assert north == 0                     # every ray stops at the wall
+    assert 0 < east < south               # the corridor is known, the south half is not
+    # the cone of 90 degrees and 5 m holds 19.6 m^2, 1963 cells: most of it unknown
+    assert 1200 < south < 1963
+    assert grid.unknown_in_view((0.0, 0.0), -quarter, quarter, 2.0) < south / 4
+
+
+def _corridor_with_two_unknown_ends():
+    """Free from x = -3.45 to 2.45 between walls at y = +-0.5; the south wall ends at x = 1.5
+    and the east end is open: unknown south of x > 1.5 and east of x = 2.5."""
+    grid = OccupancyGrid(0.1, (-5.0, -5.0), (100, 100))
+    xs, ys = np.meshgrid(np.arange(-3.45, 2.5, 0.05), np.arange(-0.45, 0.46, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    walls = [(x, 0.5) for x in np.arange(-3.5, 2.5, 0.05)] + \
+            [(x, -0.5) for x in np.arange(-3.5, 1.5, 0.05)] + \
+            [(-3.5, y) for y in np.arange(-0.5, 0.5, 0.05)]
+    for _ in range(5):
+        grid.mark_obstacles(np.array(walls))
+    return grid
+
+
+@pytest.mark.parametrize("cells", [0, 100])
+def test_a_reached_frontier_is_followed_by_a_look_at_the_unknown_beside_it(ekg, cells):
+    """The robot drives to the nearest frontier (the gap in the south wall) and arrives
+    facing south; the camera has not seen the open east end beside it. With
+    navigator.look_at_unknown_cells it turns east to look there before deciding; without, the
+    next decision sends it west along the mapped corridor (the map here never changes: the
+    camera sees nothing, so the decision after the look is the same)."""
+    nav = Navigator(load_config(overrides={"navigator.scan_at_start": False,
+                                           "navigator.look_at_unknown_cells": cells}), ekg)
+    nav.set_goal(GoalDescription("Pillow"))
+    nav.grid = _corridor_with_two_unknown_ends()
+    K = np.array([[160.0, 0.0, 160.0], [0.0, 160.0, 120.0], [0.0, 0.0, 1.0]])
+    nothing = np.zeros((240, 320), np.float32)    # no return within range: the map stays
+    pose, poses, actions = (0.0, 0.0, 0.0), [], []
+    for t in range(12):
+        a = nav.step([], nothing, K, np.eye(4), pose, stamp=float(t))
+        actions.append(a)
+        poses.append(pose)
+        pose = apply_action(pose, a)
+    facing_south = [abs(p[2] + math.pi / 2) < 1e-6 for p in poses]
+    southward = [i for i in range(1, len(actions))
+                 if actions[i - 1] == "MoveAhead" and facing_south[i - 1]]
+    assert nav.explored_xy and southward       # the gap was reached, driving south
+    arrived = southward[0]
+    assert facing_south[arrived]
+    if cells:
+        assert actions[arrived] == "RotateLeft"        # a quarter turn: faces east
+    else:
+        assert actions[arrived] == "RotateRight"       # turns west at once
