@@ -16,6 +16,7 @@ from dgn_ros.core.config import (ConfigError, build_section, deep_merge, nest_do
                                   value_range)
 from dgn_ros.core.yaml_io import read_yaml_mapping
 from dgn_ros.paths import config_dir
+from dgn_ros.perception.goal import GOAL_MAX_DEPTH_M
 
 DEFAULT_CONFIG_NAME = "perception.yaml"
 
@@ -92,7 +93,8 @@ class PerceptionConfig:
     appearance: bool = True
     #: With the goal image's depth: detections farther than this are not the goal unless
     #: nothing nearer qualifies (dgn_ros/perception/goal.py; 0: the depth is not used).
-    goal_max_depth_m: float = field(default=1.5, metadata=value_range(0.0, 100.0))
+    goal_max_depth_m: float = field(default=GOAL_MAX_DEPTH_M,
+                                    metadata=value_range(0.0, 100.0))
 
 
 def load_perception_config(path: str | os.PathLike | None = None,
