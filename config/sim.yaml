@@ -35,6 +35,7 @@ perception:
   appearance: true        # colour histograms of observations and goal: tell instances of one
                           # category apart (dgn_ros/core/appearance.py); false: category only
   detector_config: ""     # onnx mode: perception YAML ("" = config/perception.yaml, nanodet)
+  goal_max_depth_m: 1.5   # with the goal image's depth: farther detections are not the goal (0: depth unused)
 evaluation:
   workers: 2
   agents: [oracle, random]

@@ -181,6 +181,11 @@ class DecisionConfig:
     #: capped at 1): the kitchen's frontier for a toaster. 0: the plain nearest frontier.
     frontier_prior_weight_m: float = field(default=0.0, metadata=value_range(0.0))
     frontier_prior_radius_m: float = field(default=2.0, metadata=value_range(0.0, lo_open=True))
+    #: What a frontier would show: a frontier counts as this many metres nearer per 100
+    #: unknown cells that the best of the four headings from its cell would bring into view
+    #: (``OccupancyGrid.unknown_in_view``): the doorway to an unknown room before the nook
+    #: behind a sofa. 0: the plain nearest frontier.
+    frontier_gain_weight_m: float = field(default=0.25, metadata=value_range(0.0))
     #: Seed of the random prompts of the w/o-EKG ablation.
     random_seed: int = 0
 

@@ -120,6 +120,9 @@ class DecisionContext:
     travelled_xy: tuple[tuple[float, float], ...] = ()
     #: decisions left in the goal's step budget, this one included (None: no budget known)
     steps_left: int | None = None
+    #: (map x, y) -> the most unknown cells one of the robot's headings would bring into view
+    #: from there (None: the camera's field of view is not known yet)
+    unknown_in_view: Callable[[tuple[float, float]], int] | None = None
 
 
 @runtime_checkable
@@ -331,14 +334,28 @@ def explore_nearest_frontier(ctx: DecisionContext) -> Decision:
         xy = ctx.grid.cells_to_world(f.cells)
         d = np.hypot(xy[:, 0] - ctx.robot_xy[0], xy[:, 1] - ctx.robot_xy[1])
         i = int(np.argmin(d))
-        s = frontier_prior(ctx, (float(xy[i, 0]), float(xy[i, 1])))
-        cost = float(d[i]) - ctx.cfg.frontier_prior_weight_m * s
+        at = (float(xy[i, 0]), float(xy[i, 1]))
+        s = frontier_prior(ctx, at)
+        gain = frontier_gain(ctx, at)
+        cost = float(d[i]) - ctx.cfg.frontier_prior_weight_m * s \
+            - ctx.cfg.frontier_gain_weight_m * gain / 100.0
         if cost < best_cost:
-            best_xy, best_cost, best_d, best_size, best_s = \
-                (float(xy[i, 0]), float(xy[i, 1])), cost, float(d[i]), f.size, s
+            best_xy, best_cost, best_d, best_size, best_s, best_g = \
+                at, cost, float(d[i]), f.size, s, gain
     prompt = f", prompt {best_s:.2f}" if ctx.cfg.frontier_prior_weight_m > 0 else ""
+    if ctx.cfg.frontier_gain_weight_m > 0:
+        prompt += f", {best_g} unknown cells in view"
     return Decision("explore", None, best_xy, reason=f"nearest frontier ({best_size} cells, "
                                                      f"{best_d:.2f} m{prompt})")
+
+
+def frontier_gain(ctx: DecisionContext, xy: tuple[float, float]) -> int:
+    """The unknown cells a view from a frontier cell would show (0 when the weight is off or
+    the context cannot tell). The nearest frontier is often a nook behind furniture whose
+    few unknown cells a glance clears, while a doorway beside it opens onto a room."""
+    if ctx.cfg.frontier_gain_weight_m <= 0 or ctx.unknown_in_view is None:
+        return 0
+    return int(ctx.unknown_in_view(xy))
 
 
 def frontier_prior(ctx: DecisionContext, xy: tuple[float, float]) -> float:

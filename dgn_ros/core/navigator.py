@@ -26,7 +26,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -250,7 +250,26 @@ class Navigator:
                                else self.max_steps - self._state.steps,
                                path_distances=driving_distances
                                if self.cfg.decision.frontier_distance == "driving" else None,
-                               travelled_xy=tuple(self.travelled_xy))
+                               travelled_xy=tuple(self.travelled_xy),
+                               unknown_in_view=self._most_unknown_in_view(robot_pose)
+                               if self.cfg.decision.frontier_gain_weight_m > 0 else None)
+
+    def _most_unknown_in_view(self, robot_pose: Sequence[float]
+                              ) -> Callable[[tuple[float, float]], int] | None:
+        """(x, y) -> the most unknown cells a view from there shows, over the headings the
+        robot can face (its own plus multiples of the rotation step). None without a grid or
+        before the first depth image gave the field of view."""
+        if self.grid is None or self._hfov is None:
+            return None
+        grid, hfov, rng = self.grid, self._hfov, self.cfg.grid.max_range_m
+        step = math.radians(self.cfg.planning.rotate_step_deg)
+        headings = [float(robot_pose[2]) + k * step for k in range(self._full_circle_turns())]
+        occupied = grid.occupied()
+
+        def most(xy: tuple[float, float]) -> int:
+            return max(grid.unknown_in_view(xy, h, hfov, rng, occupied=occupied)
+                       for h in headings)
+        return most
 
     def _blocked(self, around_xy: tuple[float, float] | None = None,
                  inflation_m: float | None = None) -> np.ndarray:
@@ -520,9 +539,10 @@ class Navigator:
         n = self._full_circle_turns()
         step = math.radians(self.cfg.planning.rotate_step_deg)
         best, best_k = need - 1, 0
+        occupied = self.grid.occupied()
         for k in sorted(range(1, n), key=lambda k: min(k, n - k)):
             count = self.grid.unknown_in_view(pose[:2], pose[2] + k * step, self._hfov,
-                                              self.cfg.grid.max_range_m)
+                                              self.cfg.grid.max_range_m, occupied=occupied)
             if count > best:
                 best, best_k = count, k
         if best_k:

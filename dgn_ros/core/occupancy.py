@@ -325,11 +325,13 @@ class OccupancyGrid:
     # ---- exploration ----------------------------------------------------------------------------
 
     def unknown_in_view(self, xy: tuple[float, float], heading: float, hfov: float,
-                        max_range: float, rays: int = 32) -> int:
+                        max_range: float, rays: int = 32,
+                        occupied: np.ndarray | None = None) -> int:
         """Unknown cells a camera at ``xy`` facing ``heading`` (rad) would see within
         ``hfov`` and ``max_range`` metres, counted along ``rays`` rays spread over the field of
         view (a sample: far from the camera the rays are more than a cell apart); each ray
-        stops at the first occupied cell. Cells off the grid count as unknown."""
+        stops at the first occupied cell. Cells off the grid count as unknown. ``occupied``:
+        :meth:`occupied` when the caller already has it (many views of one map)."""
         res = self.resolution
         ang = heading + np.linspace(-0.5 * hfov, 0.5 * hfov, max(2, int(rays)))
         steps = np.arange(0.5 * res, max_range, 0.5 * res)
@@ -341,7 +343,7 @@ class OccupancyGrid:
         inside = ((cells[..., 0] >= 0) & (cells[..., 0] < h) &
                   (cells[..., 1] >= 0) & (cells[..., 1] < w))
         rc = np.where(inside[..., None], cells, 0)
-        occ = self.occupied()[rc[..., 0], rc[..., 1]] & inside
+        occ = (self.occupied() if occupied is None else occupied)[rc[..., 0], rc[..., 1]] & inside
         unk = ~self.observed[rc[..., 0], rc[..., 1]] | ~inside
         before = np.cumsum(occ, axis=1) == 0   # samples before the ray's first obstacle
         seen = cells[before & unk]

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from dgn_ros.core.yaml_io import read_yaml_mapping
+from dgn_ros.perception.goal import GOAL_MAX_DEPTH_M
 
 
 class SimConfigError(ValueError):
@@ -111,6 +112,10 @@ class PerceptionConfig:
     appearance: bool = True
     #: detector config of the ``onnx`` mode; "" = config/perception.yaml (nanodet)
     detector_config: str = ""
+    #: with the goal image's depth (``evaluation.goal_depth``): a detection farther than this
+    #: is not the goal unless nothing nearer qualifies (perception_node's
+    #: ``goal_max_depth_m``, dgn_ros/perception/goal.py); 0: the depth is not used
+    goal_max_depth_m: float = GOAL_MAX_DEPTH_M
 
     def validate(self, where: str) -> None:
         _at_least(where, "min_pixels", self.min_pixels, 1)
@@ -122,6 +127,7 @@ class PerceptionConfig:
         _in_range(where, "miss_rate", self.miss_rate, 0.0, 1.0)
         _in_range(where, "false_positive_rate", self.false_positive_rate, 0.0, 20.0)
         _in_range(where, "confusion_rate", self.confusion_rate, 0.0, 1.0)
+        _in_range(where, "goal_max_depth_m", self.goal_max_depth_m, 0.0, 100.0)
 
 
 @dataclass(frozen=True)

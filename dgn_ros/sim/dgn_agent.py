@@ -53,6 +53,7 @@ def goal_detection(frame: Frame, perception, use_depth: bool = True) -> Detectio
     often the surface the goal stands on. With ``use_depth`` the goal image's depth is used
     too (the rule's cues 4 and 5: what is near, and the object on the surface). None when
     nothing qualifies (the agent then knows no goal: it is never told the episode's category).
+    The depth rule's range is the perception config's ``goal_max_depth_m``.
     """
     from dgn_ros.perception.goal import GoalCandidate, choose_goal, detection_depth_m
 
@@ -62,7 +63,8 @@ def goal_detection(frame: Frame, perception, use_depth: bool = True) -> Detectio
                            detection_depth_m(frame.depth_m, d.mask, d.bbox) if use_depth
                            else None) for d in dets]
     pick = choose_goal(cands, w, h, preferred=COCO_TO_THOR.values(),
-                       min_pixels=_MIN_GOAL_PIXELS)
+                       min_pixels=_MIN_GOAL_PIXELS,
+                       max_depth_m=perception.config.goal_max_depth_m)
     return None if pick is None else dets[pick]
 
 

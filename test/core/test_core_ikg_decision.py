@@ -831,3 +831,64 @@ def test_a_reached_frontier_is_followed_by_a_look_at_the_unknown_beside_it(ekg, 
         assert actions[arrived] == "RotateLeft"        # a quarter turn: faces east
     else:
         assert actions[arrived] == "RotateRight"       # turns west at once
+
+
+def _room_with_a_closed_nook_west_and_an_open_east_end():
+    """Free from x = -2.95 to 2.95 between walls at y = +-1. The west wall has a 1.2 m gap
+    onto a 0.3 m pocket closed by another wall (a nook: few unknown cells behind it); the
+    east end is open onto unknown space."""
+    grid = OccupancyGrid(0.1, (-5.0, -3.0), (60, 100))
+    xs, ys = np.meshgrid(np.arange(-2.95, 2.95, 0.05), np.arange(-0.95, 0.95, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    walls = [(x, y) for x in np.arange(-3.45, 2.95, 0.05) for y in (-1.0, 1.0)] + \
+            [(-3.0, y) for y in np.arange(-0.95, 0.95, 0.05) if abs(y) > 0.6] + \
+            [(-3.4, y) for y in np.arange(-0.95, 0.95, 0.05)]
+    for _ in range(5):
+        grid.mark_obstacles(np.array(walls))
+    return grid
+
+
+def test_a_frontier_onto_much_unknown_beats_a_nearer_nook_when_weighted(shipped_ekg):
+    """decision.frontier_gain_weight_m: a frontier counts as nearer by what a view from it
+    would show. The west gap, 2 m away, shows a closed pocket; the open east end, 3.9 m
+    away, shows the unknown beyond it: the plain nearest frontier is the nook, the weighted
+    choice the open end."""
+    from dgn_ros.core.decision import explore_nearest_frontier
+
+    grid = _room_with_a_closed_nook_west_and_an_open_east_end()
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    quarter = math.pi / 2
+
+    def most(xy):
+        return max(grid.unknown_in_view(xy, k * quarter, quarter, 5.0) for k in range(4))
+
+    def choice(weight, view=most):
+        ctx = DecisionContext(ikg, GoalDescription("Pillow"), lambda c: 0.0, (-1.0, 0.0), grid,
+                              DecisionConfig(frontier_gain_weight_m=weight),
+                              MutualNearestNeighbourMatcher(), unknown_in_view=view)
+        return explore_nearest_frontier(ctx)
+
+    west, east = most((-2.95, 0.0)), most((2.9, 0.0))
+    assert west < 100 < 1000 < east
+    plain = choice(0.0)
+    assert plain.target_xy[0] < -2.5 and "unknown cells" not in plain.reason
+    weighted = choice(0.5)
+    assert weighted.target_xy[0] > 2.5 and "unknown cells in view" in weighted.reason
+    assert choice(0.5, view=None).target_xy[0] < -2.5      # no field of view yet: plain
+    assert choice(0.05).target_xy[0] < -2.5                # 2 - 0.05 * w/100 < 3.9 - 0.05 * e/100
+
+
+def test_the_navigator_gives_the_frontier_gain_its_camera_and_headings(ekg):
+    """The context's unknown_in_view is the navigator's: the best of the four headings from
+    a cell, with the field of view of the depth images seen so far (none before them)."""
+    assert load_config().decision.frontier_gain_weight_m == 0.25     # on by default
+    nav = _room_navigator(ekg, **{"decision.frontier_gain_weight_m": 0.5})
+    nav.grid = _room_with_a_closed_nook_west_and_an_open_east_end()
+    assert nav._context((-1.0, 0.0, 0.0)).unknown_in_view is None     # no depth seen yet
+    nav._hfov = math.pi / 2
+    view = nav._context((-1.0, 0.0, 0.0)).unknown_in_view
+    assert view((2.9, 0.0)) == max(nav.grid.unknown_in_view((2.9, 0.0), k * math.pi / 2,
+                                                            math.pi / 2, 5.0) for k in range(4))
+    off = _room_navigator(ekg, **{"decision.frontier_gain_weight_m": 0.0})
+    off.grid, off._hfov = nav.grid, nav._hfov
+    assert off._context((-1.0, 0.0, 0.0)).unknown_in_view is None     # weight 0: not computed

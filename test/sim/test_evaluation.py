@@ -188,7 +188,8 @@ def test_the_goal_depth_switch_picks_the_remote_on_the_table():
     """evaluation.goal_depth: dev house 11's first episode of seed 1 (dev-11-0) asks for a
     remote control lying on a dining table, both straddling the goal image's centre. From the
     RGB image alone the table is the goal (the robot said Done at its middle, 1.81 m from the
-    remote); with the goal image's depth the remote is."""
+    remote); with the goal image's depth the remote is, unless the depth rule is switched off
+    (``perception.goal_max_depth_m: 0``)."""
     from dgn_ros.sim.agents import register_dgn_agents
 
     register_dgn_agents()
@@ -196,7 +197,9 @@ def test_the_goal_depth_switch_picks_the_remote_on_the_table():
     base = {"episodes": {"seed": 1, "episodes_per_house": 2, "max_steps": 1}}
     episodes = run_house(HouseJob(houses, 11, [], config_from_dict(base))).episodes
     assert episodes[0].episode_id == "dev-11-0" and episodes[0].target_category == "RemoteControl"
-    for depth, category in ((True, "RemoteControl"), (False, "DiningTable")):
-        cfg = config_from_dict({**base, "evaluation": {"goal_depth": depth}})
+    for depth, max_depth, category in ((True, 1.5, "RemoteControl"), (False, 1.5, "DiningTable"),
+                                       (True, 0.0, "DiningTable")):
+        cfg = config_from_dict({**base, "evaluation": {"goal_depth": depth},
+                                "perception": {"goal_max_depth_m": max_depth}})
         r = run_house(HouseJob(houses, 11, ["dgn"], cfg, episodes=episodes[:1])).results[0]
-        assert r.goal_category == category, (depth, r.goal_category)
+        assert r.goal_category == category, (depth, max_depth, r.goal_category)
