@@ -264,10 +264,12 @@ class Navigator:
         grid, hfov, rng = self.grid, self._hfov, self.cfg.grid.max_range_m
         step = math.radians(self.cfg.planning.rotate_step_deg)
         headings = [float(robot_pose[2]) + k * step for k in range(self._full_circle_turns())]
-        occupied = grid.occupied()
+        occupied: list[np.ndarray] = []   # computed on first use: most contexts never ask
 
         def most(xy: tuple[float, float]) -> int:
-            return max(grid.unknown_in_view(xy, h, hfov, rng, occupied=occupied)
+            if not occupied:
+                occupied.append(grid.occupied())
+            return max(grid.unknown_in_view(xy, h, hfov, rng, occupied=occupied[0])
                        for h in headings)
         return most
 
