@@ -7,7 +7,13 @@ Writes into ``--out``: ``episodes.json`` (the episodes, reusable with ``--episod
 every agent runs the same ones), ``results/<agent>/<episode>.json`` per episode, ``results.md``
 (a table in the form of the paper's Tables II/III), ``summary.json`` and ``trajectories/*.png``
 (Fig. 3-style pictures). A run is reproducible from its seed and config; bad houses are listed
-as skipped, never dropped silently. Exit code 0 on a completed run, 2 on bad arguments.
+as skipped, never dropped silently.
+
+Each house is saved in ``houses/`` as soon as its episodes are done, with its results, so an
+interrupted run (Ctrl-C, a killed job) loses only the houses in progress: ``--resume`` into
+the same ``--out`` runs the rest, and refuses a folder whose run had other houses, episodes,
+agents or configs. Exit code 0 on a completed run, 2 on bad arguments, 130 when interrupted
+(the outputs then cover the houses done so far).
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import dataclasses
 import hashlib
 import json
 import multiprocessing as mp
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -25,9 +32,10 @@ from tqdm import tqdm
 
 from dgn_ros.sim.config import (KEYPOINT_BACKENDS, PERCEPTION_MODES, SimConfigError,
                                 load_config, with_overrides)
-from dgn_ros.sim.episodes import EpisodeError, load_episodes, save_episodes, write_json_atomic
-from dgn_ros.sim.evaluation import (HouseJob, HouseOutcome, houses_in_file, markdown_table,
-                                    run_house, summarise, write_text_atomic)
+from dgn_ros.sim.episodes import (Episode, EpisodeError, load_episodes, save_episodes,
+                                  write_json_atomic)
+from dgn_ros.sim.evaluation import (EpisodeResult, HouseJob, HouseOutcome, houses_in_file,
+                                    markdown_table, run_house, summarise, write_text_atomic)
 from dgn_ros.sim.trajectory_plot import draw_trajectory, write_png_atomic
 
 
@@ -59,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/eval", help="output folder")
     p.add_argument("--pictures", type=int, default=None, help="trajectory PNGs per agent")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the houses an interrupted run into the same --out finished "
+                        "(same houses, episodes, agents and configs) and run only the rest")
     return p
 
 
@@ -128,41 +139,171 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     out = Path(args.out)
+    run_header = _run_header(args, config)
+    try:
+        finished = _finished_houses(out, jobs, _run_identity(jobs, args, config), args.resume)
+    except SimConfigError as exc:
+        print(f"dgn-eval: error: {exc}", file=sys.stderr)
+        return 2
+    outcomes: list[HouseOutcome] = list(finished.values())
+    todo = [j for j in jobs if j.house_index not in finished]
+    if finished:
+        print(f"dgn-eval: resuming: {len(finished)} of {len(jobs)} houses already done in "
+              f"{out / HOUSES_DIR}", file=sys.stderr)
     t0 = time.perf_counter()
-    outcomes: list[HouseOutcome] = []
-    workers = min(config.evaluation.workers, max(1, len(jobs)))
-    bar = tqdm(total=len(jobs), desc="houses", unit="house", disable=args.no_progress,
+    workers = min(config.evaluation.workers, max(1, len(todo)))
+    bar = tqdm(total=len(todo), desc="houses", unit="house", disable=args.no_progress,
                file=sys.stderr)
-    if workers == 1:
-        for job in jobs:
-            outcomes.append(run_house(job))
+    interrupted = False
+    pool = None
+    try:
+        if workers == 1:
+            done = map(run_house, todo)
+        else:
+            pool = mp.get_context("spawn").Pool(workers)
+            done = pool.imap_unordered(run_house, todo)
+        for outcome in done:
+            save_house(out, outcome)
+            outcomes.append(outcome)
             bar.update(1)
-    else:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for outcome in pool.imap_unordered(run_house, jobs):
-                outcomes.append(outcome)
-                bar.update(1)
-    bar.close()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        if pool is not None:
+            if interrupted:
+                pool.terminate()   # the houses in progress are lost; the finished ones are saved
+            else:
+                pool.close()
+            pool.join()
+        bar.close()
     wall_s = time.perf_counter() - t0
     outcomes.sort(key=lambda o: o.house_index)
-    write_outputs(out, args, config, outcomes, header, wall_s)
+    ran = sum(len(o.results) for o in outcomes if o.house_index not in finished)
+    write_outputs(out, args, config, outcomes, header, wall_s, run_header, ran)
+    if interrupted:
+        print(f"dgn-eval: interrupted: {len(outcomes)} of {len(jobs)} houses done; the outputs "
+              f"cover those. Run the same command with --resume to finish.", file=sys.stderr)
+        return 130
     return 0
 
 
+#: the folder of ``--out`` where each house is saved when done, and the run they belong to
+HOUSES_DIR = "houses"
+RUN_FILE = "run.json"
+
+
+def _dgn_config(config) -> tuple[dict, str]:
+    """The DGN agents' core config, resolved, and its short digest: a run records everything
+    it depended on."""
+    from dgn_ros.core.config import load_config as load_dgn_config
+
+    dgn = dataclasses.asdict(load_dgn_config(config.evaluation.dgn_config or None))
+    return dgn, hashlib.sha256(json.dumps(dgn, sort_keys=True, default=str).encode()
+                               ).hexdigest()[:16]
+
+
+def _run_header(args, config) -> dict:
+    """What a run depends on, recorded with its outputs."""
+    dgn, dgn_digest = _dgn_config(config)
+    return {"houses": Path(args.houses).name, "seed": config.episodes.seed,
+            "config_digest": f"{config.digest()}+dgn:{dgn_digest}",
+            "config": config.to_dict(), "dgn_config": dgn}
+
+
+def _run_identity(jobs: list[HouseJob], args, config) -> dict:
+    """The houses, episodes, agents and configs of a run: a resumed run must match them. The
+    worker count and the number of pictures do not change a result, so they may differ; the
+    agents are compared on their own (the digest takes a placeholder), to name the difference."""
+    neutral = with_overrides(config, "evaluation", workers=1, pictures=0, agents=["oracle"])
+    return {"houses": str(Path(args.houses).resolve()),
+            "config_digest": f"{neutral.digest()}+dgn:{_dgn_config(config)[1]}",
+            "agents": list(config.evaluation.agents),
+            "jobs": [[j.house_index, j.count,
+                      None if j.episodes is None else [e.episode_id for e in j.episodes]]
+                     for j in jobs]}
+
+
+def _finished_houses(out: Path, jobs: list[HouseJob], identity: dict,
+                     resume: bool) -> dict[int, HouseOutcome]:
+    """The houses a previous run into ``out`` finished (``--resume``), by house index.
+
+    Without ``resume`` the folder's saved houses are cleared, so a new run never mixes with an
+    old one. With it, the saved run must be this one (:func:`_run_identity`); a house file that
+    cannot be read is run again rather than trusted.
+    """
+    folder = out / HOUSES_DIR
+    if not resume:
+        if folder.exists():
+            shutil.rmtree(folder)
+        write_json_atomic(folder / RUN_FILE, identity)
+        return {}
+    try:
+        saved = json.loads((folder / RUN_FILE).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SimConfigError(f"--resume: {folder / RUN_FILE} not found: {out} holds no run to "
+                             "resume (drop --resume to start one)") from None
+    except (OSError, ValueError) as exc:
+        raise SimConfigError(f"--resume: {folder / RUN_FILE} is unreadable ({exc})") from None
+    for key, what in (("houses", "houses file"), ("config_digest", "configuration"),
+                      ("agents", "agents"), ("jobs", "houses or episodes")):
+        if saved.get(key) != identity[key]:
+            raise SimConfigError(f"--resume: the run saved in {out} has other {what} than "
+                                 f"this one ({key}: {_short(saved.get(key))} there, "
+                                 f"{_short(identity[key])} here); use another --out or drop "
+                                 "--resume")
+    wanted = {j.house_index for j in jobs}
+    finished: dict[int, HouseOutcome] = {}
+    for path in sorted(folder.glob("house-*.json")):
+        try:
+            outcome = load_house(path)
+        except (OSError, ValueError, TypeError, KeyError) as exc:
+            print(f"dgn-eval: {path} is unreadable ({exc}); that house runs again",
+                  file=sys.stderr)
+            continue
+        if outcome.house_index in wanted:
+            finished[outcome.house_index] = outcome
+    return finished
+
+
+def _short(value) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def save_house(out: Path, outcome: HouseOutcome) -> None:
+    """One finished house and its per-episode results, written atomically as soon as it is
+    done (the house file last: it marks the house as finished for ``--resume``)."""
+    for r in outcome.results:
+        write_json_atomic(out / "results" / r.agent / f"{r.episode_id}.json", r.to_dict())
+    write_json_atomic(out / HOUSES_DIR / f"house-{outcome.house_index}.json",
+                      dataclasses.asdict(outcome))
+
+
+def load_house(path: Path) -> HouseOutcome:
+    """A house saved by :func:`save_house`."""
+    data = json.loads(path.read_text(encoding="utf-8"))
+    return HouseOutcome(
+        house_index=int(data["house_index"]),
+        episodes=[Episode.from_dict(e, where=f"{path.name}: episode") for e in data["episodes"]],
+        results=[EpisodeResult(**r) for r in data["results"]],
+        skipped=str(data.get("skipped", "")), walls=data.get("walls", []),
+        footprints=data.get("footprints", []), rooms=data.get("rooms", []),
+        paths=data.get("paths", {}), sim_ms=data.get("sim_ms", []))
+
+
 def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header: dict,
-                  wall_s: float) -> None:
+                  wall_s: float, run_header: dict | None = None,
+                  ran: int | None = None) -> None:
+    """results.md, summary.json, episodes.json, the per-episode JSON and the pictures of
+    ``outcomes``; ``wall_s`` is the time this invocation ran for its ``ran`` agent-episodes
+    (all of them unless a resumed run loaded some)."""
     episodes = [ep for o in outcomes for ep in o.episodes]
     results = [r for o in outcomes for r in o.results]
     skipped = [o.skipped for o in outcomes if o.skipped]
-    from dgn_ros.core.config import load_config as load_dgn_config
-
-    # the DGN agents' core config, resolved, so that a run records everything it depended on
-    dgn = dataclasses.asdict(load_dgn_config(config.evaluation.dgn_config or None))
-    dgn_digest = hashlib.sha256(json.dumps(dgn, sort_keys=True, default=str).encode()
-                                ).hexdigest()[:16]
-    run_header = {"houses": Path(args.houses).name, "seed": config.episodes.seed,
-                  "config_digest": f"{config.digest()}+dgn:{dgn_digest}",
-                  "config": config.to_dict(), "dgn_config": dgn}
+    if run_header is None:
+        run_header = _run_header(args, config)
+    if ran is None:
+        ran = len(results)
     if not args.episodes_file:
         save_episodes(out / "episodes.json", episodes, run_header)
     for r in results:
@@ -174,8 +315,8 @@ def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header:
     write_text_atomic(out / "results.md", markdown_table(summaries, skipped, table_header))
     write_json_atomic(out / "summary.json", {
         "summaries": [dataclasses.asdict(s) for s in summaries], "skipped": skipped,
-        "episodes": len(episodes), "wall_s": wall_s,
-        "episodes_per_minute": (len(results) / wall_s * 60.0) if wall_s > 0 else 0.0,
+        "episodes": len(episodes), "wall_s": wall_s, "agent_episodes_run": ran,
+        "episodes_per_minute": (ran / wall_s * 60.0) if wall_s > 0 else 0.0,
         **run_header})
     by_id = {ep.episode_id: (o, ep) for o in outcomes for ep in o.episodes}
     drawn: dict[str, int] = {}
@@ -191,8 +332,10 @@ def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header:
         write_png_atomic(out / "trajectories" / f"{r.agent}-{r.episode_id}.png", img)
         drawn[r.agent] = drawn.get(r.agent, 0) + 1
     print(markdown_table(summaries, skipped, table_header))
-    print(f"{len(results)} agent-episodes in {wall_s:.1f} s "
-          f"({len(results) / max(wall_s, 1e-9) * 60.0:.1f} per minute); output in {out}")
+    print(f"{ran} agent-episodes in {wall_s:.1f} s "
+          f"({ran / max(wall_s, 1e-9) * 60.0:.1f} per minute)"
+          + (f", {len(results) - ran} more loaded from the resumed run" if ran < len(results)
+             else "") + f"; output in {out}")
 
 
 if __name__ == "__main__":

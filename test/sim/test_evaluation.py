@@ -203,3 +203,97 @@ def test_the_goal_depth_switch_picks_the_remote_on_the_table():
                                 "perception": {"goal_max_depth_m": max_depth}})
         r = run_house(HouseJob(houses, 11, ["dgn"], cfg, episodes=episodes[:1])).results[0]
         assert r.goal_category == category, (depth, max_depth, r.goal_category)
+
+
+def _two_house_run(tmp_path):
+    """Two single-room houses at 64x48: (houses file, sim config, base argv)."""
+    src = data_dir() / "houses" / "single-room.jsonl.gz"
+    with gzip.open(src, "rt") as f:
+        lines = [next(f) for _ in range(2)]
+    houses = tmp_path / "h.jsonl.gz"
+    with gzip.open(houses, "wt") as f:
+        f.write("".join(lines))
+    cfg = tmp_path / "sim.yaml"
+    cfg.write_text("simulator: {width: 64, height: 48}\n"
+                   "episodes: {episodes_per_house: 2, min_goal_pixels: 10}\n")
+    return ["--houses", str(houses), "--config", str(cfg), "--agents", "oracle,random",
+            "--workers", "1", "--no-progress", "--pictures", "0"]
+
+
+def test_an_interrupted_run_keeps_its_finished_houses_and_resumes(tmp_path, monkeypatch,
+                                                                     capsys):
+    argv = _two_house_run(tmp_path)
+    full = tmp_path / "full"
+    assert eval_cli.main(argv + ["--out", str(full)]) == 0
+    assert sorted(p.name for p in (full / "houses").iterdir()) == \
+        ["house-0.json", "house-1.json", "run.json"]
+
+    # Ctrl-C while the second house runs: the first is saved, the outputs cover it
+    real = eval_cli.run_house
+    calls = []
+
+    def interrupted_second(job):
+        calls.append(job.house_index)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(job)
+
+    part = tmp_path / "part"
+    monkeypatch.setattr(eval_cli, "run_house", interrupted_second)
+    assert eval_cli.main(argv + ["--out", str(part)]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted: 1 of 2 houses done" in err and "--resume" in err
+    assert (part / "houses" / "house-0.json").is_file()
+    assert not (part / "houses" / "house-1.json").exists()
+    partial = json.loads((part / "summary.json").read_text())
+    assert partial["episodes"] == 2
+
+    # --resume runs only the missing house, and the numbers are those of the whole run
+    calls.clear()
+    monkeypatch.setattr(eval_cli, "run_house", lambda job: calls.append(job.house_index)
+                        or real(job))
+    assert eval_cli.main(argv + ["--out", str(part), "--resume"]) == 0
+    assert calls == [1]
+    assert "resuming: 1 of 2 houses already done" in capsys.readouterr().err
+    a = json.loads((full / "summary.json").read_text())
+    b = json.loads((part / "summary.json").read_text())
+
+    def numbers(summary):   # decision times differ between runs
+        return [{k: v for k, v in s.items() if k != "decision_ms"} for s in summary["summaries"]]
+
+    assert numbers(a) == numbers(b) and b["episodes"] == a["episodes"] == 4
+    assert b["agent_episodes_run"] == a["agent_episodes_run"] // 2 == 4
+    assert sorted(p.name for p in (part / "results" / "random").glob("*.json")) == \
+        sorted(p.name for p in (full / "results" / "random").glob("*.json"))
+
+    # a saved house that cannot be read runs again; a fresh run clears the saved houses
+    (part / "houses" / "house-0.json").write_text("{ truncated")
+    calls.clear()
+    assert eval_cli.main(argv + ["--out", str(part), "--resume"]) == 0
+    assert calls == [0] and "house-0.json is unreadable" in capsys.readouterr().err
+    calls.clear()
+    assert eval_cli.main(argv + ["--out", str(part)]) == 0
+    assert calls == [0, 1]
+
+
+def test_resume_refuses_another_run_or_none(tmp_path, capsys):
+    argv = _two_house_run(tmp_path)
+    out = tmp_path / "out"
+    code = eval_cli.main(argv + ["--out", str(out), "--resume"])
+    assert code == 2 and "holds no run to resume" in capsys.readouterr().err
+    assert eval_cli.main(argv + ["--out", str(out), "--episodes", "2"]) == 0
+    capsys.readouterr()
+    # other agents, another episode count, another config: refused, naming what differs
+    i = argv.index("--agents")
+    other = argv[:i + 1] + ["random"] + argv[i + 2:]
+    assert eval_cli.main(other + ["--out", str(out), "--episodes", "2", "--resume"]) == 2
+    assert "other agents" in capsys.readouterr().err
+    assert eval_cli.main(argv + ["--out", str(out), "--episodes", "4", "--resume"]) == 2
+    assert "other houses or episodes" in capsys.readouterr().err
+    assert eval_cli.main(argv + ["--out", str(out), "--episodes", "2", "--seed", "5",
+                                 "--resume"]) == 2
+    assert "other configuration" in capsys.readouterr().err
+    # the worker count does not change a result: resuming with another one is fine
+    j = argv.index("--workers")
+    more = argv[:j + 1] + ["2"] + argv[j + 2:]
+    assert eval_cli.main(more + ["--out", str(out), "--episodes", "2", "--resume"]) == 0
