@@ -8,7 +8,7 @@ detector:
   iou_threshold: 0.45
   max_detections: 100
   letterbox: null
-  min_mask_pixels: 30      # ground_truth backend; = config/sim.yaml perception.min_pixels
+  min_mask_pixels: 15      # ground_truth backend; = config/sim.yaml perception.min_pixels
 keypoints:
   backend: xfeat           # xfeat (fetched), orb, akaze, superpoint (bring superpoint.onnx)
   model: null

@@ -24,7 +24,7 @@ episodes:
   max_steps: 500
   target_categories: []   # empty: the COCO-covered AI2-THOR types (dgn_ros/core/vocabulary.py)
 perception:
-  min_pixels: 30
+  min_pixels: 15          # visible pixels an instance needs to be reported (at 320x240; about 70 at the paper's 600x600)
   max_depth_m: 6.0
   miss_rate: 0.2
   false_positive_rate: 0.1

@@ -41,7 +41,7 @@ class DetectorConfig:
     letterbox: bool | None = None
     #: ground_truth backend: an instance needs this many visible pixels (= config/sim.yaml
     #: perception.min_pixels, so that the nodes and the in-process harness see the same)
-    min_mask_pixels: int = field(default=30, metadata=value_range(1, 10_000_000))
+    min_mask_pixels: int = field(default=15, metadata=value_range(1, 10_000_000))
 
 
 @dataclass

@@ -397,7 +397,7 @@ def make_detector(backend: str, model: str | os.PathLike | None = None,
                   score_threshold: float = 0.25, iou_threshold: float = 0.45,
                   max_detections: int = 100, threads: int = 0, letterbox: bool | None = None,
                   id_to_category: Mapping[int, str] | None = None,
-                  min_mask_pixels: int = 30) -> Detector:
+                  min_mask_pixels: int = 15) -> Detector:
     """The detector named ``backend``; ``model`` None takes the model ``make models`` built."""
     if backend == "ground_truth":
         return GroundTruthSegmentationDetector(id_to_category or {}, min_mask_pixels)

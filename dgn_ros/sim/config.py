@@ -94,7 +94,7 @@ PERCEPTION_MODES = ("gt", "noisy", "onnx")
 class PerceptionConfig:
     """Ground-truth perception and its noisy variant."""
 
-    min_pixels: int = 30  # an instance needs this many visible pixels to be detected
+    min_pixels: int = 15  # an instance needs this many visible pixels to be detected
     max_depth_m: float = 6.0  # instances farther than this are not reported
     miss_rate: float = 0.0  # probability a visible instance is not reported (noisy mode)
     false_positive_rate: float = 0.0  # expected spurious detections per frame (noisy mode)

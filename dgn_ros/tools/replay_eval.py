@@ -19,7 +19,8 @@ within ``--max-pose-age-s`` is skipped and counted (``frames_without_pose``).
 Scoring, per episode and in total:
 
 * *visible ground truth*: instances whose id covers at least ``--min-pixels`` pixels of an
-  instance-id image in some frame, with a type in the EKG vocabulary;
+  instance-id image in some frame (default: the ground_truth detector's ``min_mask_pixels``),
+  with a type in the EKG vocabulary;
 * each fused observation votes for a ground-truth id: its ``instance_hint`` (the ground-truth
   detector sets it) or else the most frequent instance id inside the central half of its box;
 * an IKG node is a *true positive* when its majority vote is a visible instance of the same
@@ -129,8 +130,10 @@ def _parse_args(argv):
     p.add_argument("--camera-height-m", type=float, default=0.9, help="odom only")
     p.add_argument("--camera-pitch-deg", type=float, default=0.0, help="odom only")
     p.add_argument("--camera-forward-m", type=float, default=0.0, help="odom only")
-    p.add_argument("--min-pixels", type=int, default=50,
-                   help="pixels an instance needs in one frame to count as visible")
+    p.add_argument("--min-pixels", type=int, default=None,
+                   help="pixels an instance needs in one frame to count as visible (default: "
+                        "the ground_truth detector's min_mask_pixels, so that what the "
+                        "perception may report is what the score expects)")
     p.add_argument("--position-tolerance-m", type=float, default=0.3,
                    help="recorded-vs-rebuilt IKG node distance tolerance")
     p.add_argument("--namespace", default="",
@@ -171,6 +174,10 @@ class ReplayEvaluation:
         if args.keypoints:
             overrides["keypoints.backend"] = args.keypoints
         self.pcfg = load_perception_config(args.perception_config, overrides=overrides)
+        if args.min_pixels is None:
+            # a node of an instance the detector may report but the score calls invisible
+            # would count as a false positive
+            args.min_pixels = self.pcfg.detector.min_mask_pixels
         from dgn_ros.nodes.ros_conversions import base_to_optical
 
         self.T_base_camera = base_to_optical(args.camera_height_m, args.camera_pitch_deg,

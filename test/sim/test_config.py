@@ -35,3 +35,15 @@ def test_overrides_are_validated():
 def test_missing_file(tmp_path):
     with pytest.raises(SimConfigError, match="x.yaml: config file does not exist"):
         load_config(tmp_path / "x.yaml")
+
+
+def test_the_harness_and_the_nodes_detect_from_the_same_mask_size():
+    """perception_node's ground_truth backend and the harness's ground-truth perception must
+    drop the same small instances, or a result measured in-process is not the nodes' result."""
+    from dgn_ros.perception.config import PerceptionConfig as NodePerception
+    from dgn_ros.perception.config import load_perception_config
+    from dgn_ros.sim.config import PerceptionConfig as SimPerception
+
+    shipped = load_config().perception.min_pixels
+    assert load_perception_config().detector.min_mask_pixels == shipped
+    assert NodePerception().detector.min_mask_pixels == SimPerception().min_pixels == shipped
