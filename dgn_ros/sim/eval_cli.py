@@ -139,9 +139,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     out = Path(args.out)
-    run_header = _run_header(args, config)
+    dgn, dgn_digest = _dgn_config(config)
+    run_header = _run_header(args, config, dgn, dgn_digest)
     try:
-        finished = _finished_houses(out, jobs, _run_identity(jobs, args, config), args.resume)
+        finished = _finished_houses(out, jobs, _run_identity(jobs, args, config, dgn_digest),
+                                    args.resume)
     except SimConfigError as exc:
         print(f"dgn-eval: error: {exc}", file=sys.stderr)
         return 2
@@ -202,21 +204,20 @@ def _dgn_config(config) -> tuple[dict, str]:
                                ).hexdigest()[:16]
 
 
-def _run_header(args, config) -> dict:
+def _run_header(args, config, dgn: dict, dgn_digest: str) -> dict:
     """What a run depends on, recorded with its outputs."""
-    dgn, dgn_digest = _dgn_config(config)
     return {"houses": Path(args.houses).name, "seed": config.episodes.seed,
             "config_digest": f"{config.digest()}+dgn:{dgn_digest}",
             "config": config.to_dict(), "dgn_config": dgn}
 
 
-def _run_identity(jobs: list[HouseJob], args, config) -> dict:
+def _run_identity(jobs: list[HouseJob], args, config, dgn_digest: str) -> dict:
     """The houses, episodes, agents and configs of a run: a resumed run must match them. The
     worker count and the number of pictures do not change a result, so they may differ; the
     agents are compared on their own (the digest takes a placeholder), to name the difference."""
     neutral = with_overrides(config, "evaluation", workers=1, pictures=0, agents=["oracle"])
     return {"houses": str(Path(args.houses).resolve()),
-            "config_digest": f"{neutral.digest()}+dgn:{_dgn_config(config)[1]}",
+            "config_digest": f"{neutral.digest()}+dgn:{dgn_digest}",
             "agents": list(config.evaluation.agents),
             "jobs": [[j.house_index, j.count,
                       None if j.episodes is None else [e.episode_id for e in j.episodes]]
@@ -292,18 +293,13 @@ def load_house(path: Path) -> HouseOutcome:
 
 
 def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header: dict,
-                  wall_s: float, run_header: dict | None = None,
-                  ran: int | None = None) -> None:
+                  wall_s: float, run_header: dict, ran: int) -> None:
     """results.md, summary.json, episodes.json, the per-episode JSON and the pictures of
     ``outcomes``; ``wall_s`` is the time this invocation ran for its ``ran`` agent-episodes
-    (all of them unless a resumed run loaded some)."""
+    (all of them unless a resumed run loaded some); ``run_header`` is :func:`_run_header`'s."""
     episodes = [ep for o in outcomes for ep in o.episodes]
     results = [r for o in outcomes for r in o.results]
     skipped = [o.skipped for o in outcomes if o.skipped]
-    if run_header is None:
-        run_header = _run_header(args, config)
-    if ran is None:
-        ran = len(results)
     if not args.episodes_file:
         save_episodes(out / "episodes.json", episodes, run_header)
     for r in results:

@@ -174,10 +174,10 @@ class ReplayEvaluation:
         if args.keypoints:
             overrides["keypoints.backend"] = args.keypoints
         self.pcfg = load_perception_config(args.perception_config, overrides=overrides)
-        if args.min_pixels is None:
-            # a node of an instance the detector may report but the score calls invisible
-            # would count as a false positive
-            args.min_pixels = self.pcfg.detector.min_mask_pixels
+        # an instance counts as visible from what the detector may report: a node of one the
+        # score called invisible would count as a false positive
+        self.min_pixels = (self.pcfg.detector.min_mask_pixels if args.min_pixels is None
+                           else args.min_pixels)
         from dgn_ros.nodes.ros_conversions import base_to_optical
 
         self.T_base_camera = base_to_optical(args.camera_height_m, args.camera_pitch_deg,
@@ -239,7 +239,7 @@ class ReplayEvaluation:
         known = set(ep.mapper.categories)
         for i, c in zip(ids, counts):
             label = ep.labels.get(int(i))
-            if c >= self.args.min_pixels and label in known:
+            if c >= self.min_pixels and label in known:
                 ep.visible.add(int(i))
         perc = self._perception(ep, info)
         res = perc.process(rgb, depth, T, frame["stamp"] * 1e-9, depth_encoding="32FC1",
