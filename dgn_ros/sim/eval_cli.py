@@ -156,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     workers = min(config.evaluation.workers, max(1, len(todo)))
     bar = tqdm(total=len(todo), desc="houses", unit="house", disable=args.no_progress,
                file=sys.stderr)
-    interrupted = False
+    interrupted = finished_all = False
     pool = None
     try:
         if workers == 1:
@@ -168,12 +168,15 @@ def main(argv: list[str] | None = None) -> int:
             save_house(out, outcome)
             outcomes.append(outcome)
             bar.update(1)
+        finished_all = True
     except KeyboardInterrupt:
         interrupted = True
     finally:
         if pool is not None:
-            if interrupted:
-                pool.terminate()   # the houses in progress are lost; the finished ones are saved
+            if not finished_all:
+                # interrupted, or a house could not be saved: the houses in progress are
+                # lost (the finished ones are saved), rather than waited for
+                pool.terminate()
             else:
                 pool.close()
             pool.join()
@@ -294,16 +297,14 @@ def load_house(path: Path) -> HouseOutcome:
 
 def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header: dict,
                   wall_s: float, run_header: dict, ran: int) -> None:
-    """results.md, summary.json, episodes.json, the per-episode JSON and the pictures of
-    ``outcomes``; ``wall_s`` is the time this invocation ran for its ``ran`` agent-episodes
+    """results.md, summary.json, episodes.json and the pictures of ``outcomes`` (their
+    per-episode JSON was written with each house, :func:`save_house`); ``wall_s`` is the time this invocation ran for its ``ran`` agent-episodes
     (all of them unless a resumed run loaded some); ``run_header`` is :func:`_run_header`'s."""
     episodes = [ep for o in outcomes for ep in o.episodes]
     results = [r for o in outcomes for r in o.results]
     skipped = [o.skipped for o in outcomes if o.skipped]
     if not args.episodes_file:
         save_episodes(out / "episodes.json", episodes, run_header)
-    for r in results:
-        write_json_atomic(out / "results" / r.agent / f"{r.episode_id}.json", r.to_dict())
     summaries = summarise(results)
     table_header = {**run_header, "episodes": len(episodes),
                     "houses_used": sum(1 for o in outcomes if not o.skipped),
