@@ -4,7 +4,10 @@
   IKG sizes 10 / 100 / 1,000 / 10,000 nodes;
 * A* on 200x200 and 1,000x1,000 grids (open, 20 % random obstacles, a long wall), against
   networkx's A* on the same 8-connected graph (200x200 only; the baseline is the ratio's 1);
-* memory per IKG node (tracemalloc, 128 keypoints x 64-d descriptors per node).
+* memory per IKG node (tracemalloc, 128 keypoints x 64-d descriptors per node);
+* the place test's fit of a goal image's layout at one node (``goal_geometry.scan_fit``, 72
+  headings x 49 shifts) on a 30 x 30 m map, against a 2-D-indexed version of the same search
+  (the first implementation; the baseline is the ratio's 1).
 
 Run: ``python benchmarks/bench_core.py [--quick]``. Goal of the issue: update + decision under
 5 ms at 1,000 nodes and A* on 200x200 under 10 ms on one core.
@@ -166,6 +169,68 @@ def bench_memory(cfg, ekg, n=2000):
           f"{128 * 64 * 4 / 1024:.0f} KiB)")
 
 
+def _scan_fit_2d(grid, scan, p, yaw_step_deg=5.0, k=3, free_weight=0.5):
+    """The baseline: scan_fit's search with 2-D fancy indexing into three boolean layers."""
+    import cv2
+
+    occ, free, seen = grid.occupied(), grid.free(), grid.observed
+    dist = cv2.distanceTransform((~occ).astype(np.uint8), cv2.DIST_L2, 3) * grid.resolution
+    near, clear = seen & (dist <= 0.15), free & (dist > 0.15 + grid.resolution)
+    h, w = occ.shape
+    di, dj = np.mgrid[-k:k + 1, -k:k + 1]
+    shifts = np.stack([di.reshape(-1), dj.reshape(-1)], axis=1)
+    best = -np.inf
+    for a in np.deg2rad(np.arange(0.0, 360.0, yaw_step_deg)):
+        R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        o = grid.world_to_cells((scan.occupied_xy - scan.target_xy) @ R.T + p)[None] + \
+            shifts[:, None]
+        f = grid.world_to_cells((scan.free_xy - scan.target_xy) @ R.T + p)[None] + \
+            shifts[:, None]
+        oi = (o[..., 0] >= 0) & (o[..., 0] < h) & (o[..., 1] >= 0) & (o[..., 1] < w)
+        fi = (f[..., 0] >= 0) & (f[..., 0] < h) & (f[..., 1] >= 0) & (f[..., 1] < w)
+        orow, ocol = np.where(oi, o[..., 0], 0), np.where(oi, o[..., 1], 0)
+        frow, fcol = np.where(fi, f[..., 0], 0), np.where(fi, f[..., 1], 0)
+        score = ((near[orow, ocol] & oi).sum(1) - (clear[orow, ocol] & oi).sum(1)
+                 - free_weight * (occ[frow, fcol] & fi).sum(1)).max()
+        best = max(best, float(score))
+    return best / len(scan.occupied_xy)
+
+
+def bench_place_test(cfg, reps):
+    from dgn_ros.core.goal_geometry import GoalScan, MapLayers, scan_fit
+
+    rng = np.random.default_rng(3)
+    grid = OccupancyGrid(0.1, (0.0, 0.0), (300, 300), cfg.grid)
+    grid.mark_free(rng.uniform(0, 30, size=(60000, 2)))
+    walls = [(x, y) for x in np.arange(0, 30, 0.1) for y in (0.05, 10.05, 20.05, 29.95)]
+    grid.mark_obstacles(np.array(walls + [tuple(v) for v in rng.uniform(0, 30, (3000, 2))]))
+    # a goal image's layout as the dev chairs have it: ~120 obstacle cells, 400 free
+    ang = rng.uniform(-math.pi / 4, math.pi / 4, 520)
+    rad = rng.uniform(0.5, 4.0, 520)
+    pts = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
+    scan = GoalScan(pts[:120], pts[120:], np.array([1.0, 0.0]))
+    layers = MapLayers(grid)
+    p = (15.0, 15.0)
+    assert abs(scan_fit(layers, scan, p) - _scan_fit_2d(grid, scan, p)) < 1e-9
+    t_layers, t_fit, t_base = [], [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        layers = MapLayers(grid)
+        t1 = time.perf_counter()
+        scan_fit(layers, scan, p)
+        t2 = time.perf_counter()
+        _scan_fit_2d(grid, scan, p)
+        t3 = time.perf_counter()
+        t_layers.append(t1 - t0)
+        t_fit.append(t2 - t1)
+        t_base.append(t3 - t2)
+    ratio = statistics.median(t_base) / statistics.median(t_fit)
+    print("place test (goal image layout at one node, 300x300 map, 120 + 400 scan cells)")
+    print(f"  MapLayers (once per map version): {stats(t_layers)}")
+    print(f"  scan_fit: {stats(t_fit)}  | 2-D-indexed baseline: {stats(t_base)}  "
+          f"(x{ratio:.1f} faster)")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions, no 10,000 nodes")
@@ -177,6 +242,7 @@ def main(argv=None):
     bench_decision(sizes, cfg, ekg, reps)
     bench_astar((200, 1000), reps, baseline=True)
     bench_memory(cfg, ekg, 500 if args.quick else 2000)
+    bench_place_test(cfg, 10 if args.quick else 30)
 
 
 if __name__ == "__main__":

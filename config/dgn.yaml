@@ -52,6 +52,10 @@ decision:                         # Sec. III-B
   goal_min_appearance: 0.3        # colour-histogram similarity (Bhattacharyya) for the goal; 0: off
   goal_min_surround: 0.6          # the same for the ring around it (tells copies of an asset apart); 0: off
   guess_reserve_steps: 80         # this few steps left: take the best unconfirmed goal candidate; 0: off
+  goal_geometry_margin: 0.1       # goal image depth: a node whose place fits its layout this much worse than another's is not the goal; 0: off
+  goal_geometry_min_fit: -1.5     # ... and one whose place fits it worse than this, even alone; -1.5: off
+  goal_geometry_min_cells: 30     # ... when the goal image shows at least this many obstacle cells
+  goal_geometry_max_goal_m: 1.0   # ... and a goal spanning at most this in it (not a bed split into nodes)
   visit_radius_m: 1.0
   min_frontier_cells: 10          # smaller frontier clusters (under 1 m of boundary) are left to the coverage search
   coverage_radius_m: 1.5          # no frontier left: go where the robot has not been within this; 0: off

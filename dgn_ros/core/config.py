@@ -157,6 +157,23 @@ class DecisionConfig:
     #: goal-category node is taken as the goal instead of exploring on (0: only when nothing
     #: is left to explore).
     guess_reserve_steps: int = field(default=80, metadata=value_range(0))
+    #: With the goal image's depth: a goal-category node whose place fits the goal image's
+    #: layout (:func:`dgn_ros.core.goal_geometry.scan_fit`) this much worse than another
+    #: goal-category node's does is not confirmed (copies of one asset round one table);
+    #: 0: off.
+    goal_geometry_margin: float = field(default=0.1, metadata=value_range(0.0, 2.0))
+    #: ... and one whose place fits it worse than this (more of the goal image's obstacles
+    #: land in the map's free space than on its obstacles below 0), even when no other
+    #: goal-category node is known; -1.5: off (the lowest fit).
+    goal_geometry_min_fit: float = field(default=-1.5, metadata=value_range(-1.5, 1.0))
+    #: ... applied only when the goal image's layout has at least this many obstacle cells
+    #: (a goal image filled by the goal alone says nothing of its place).
+    goal_geometry_min_cells: int = field(default=30, metadata=value_range(1))
+    #: ... and only to a goal whose visible part spans at most this (metres, in the goal
+    #: image): a bed or a sofa is split into several nodes whose centroids are not the goal
+    #: image's, and its place fits no better at the right one.
+    goal_geometry_max_goal_m: float = field(default=1.0, metadata=value_range(0.0,
+                                                                              lo_open=True))
     #: Frontier cells this close to an exploration target the robot reached (or gave up from
     #: nearby, ``navigator.retry_given_up_beyond_m``) are not explored again. (An instance is
     #: visited when the robot reaches its approach point.)

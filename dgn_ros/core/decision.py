@@ -23,7 +23,10 @@ Both rules share the goal test and the exploration fallback:
 * the goal is *matched* by a goal-category node whose keypoints match the goal image
   (``goal_min_matches`` and ``goal_min_match_degree``), whose colour histogram resembles
   the goal's (``goal_min_appearance``) and whose surroundings do (``goal_min_surround``), each
-  test applied when both sides carry the feature;
+  test applied when both sides carry the feature; with the goal image's depth, a node whose
+  place fits the goal image's layout ``goal_geometry_margin`` worse than another look-alike's
+  (or worse than ``goal_geometry_min_fit``) is not confirmed (the place test,
+  :mod:`dgn_ros.core.goal_geometry`: copies of one asset round one table);
   with neither (a category-only goal) any goal-category node matches. A matched goal always
   wins; the decision is ``done`` once the robot is within ``success_radius_m`` of it (or the
   navigator reports it stands at its approach point). Unmatched goal-category nodes stay
@@ -50,6 +53,7 @@ import numpy as np
 
 from dgn_ros.core.appearance import appearance_similarity
 from dgn_ros.core.config import DecisionConfig
+from dgn_ros.core.goal_geometry import GoalImageGeometry
 from dgn_ros.core.ikg import InternalKnowledgeGraph
 from dgn_ros.core.matching import KeypointMatcher, match_degree
 from dgn_ros.core.occupancy import OccupancyGrid, grow_within
@@ -68,6 +72,9 @@ class GoalDescription:
     descriptors: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.float32))
     appearance: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     surround: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    #: the goal image's depth and where the goal is in it (``goal_geometry_margin``); None:
+    #: an RGB goal image
+    geometry: GoalImageGeometry | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.category, str) or not self.category:
@@ -104,6 +111,9 @@ class DecisionContext:
     cfg: DecisionConfig
     matcher: KeypointMatcher
     at_goal_approach: bool = False       # the navigator stands at the goal's approach point
+    #: ... of this goal node (None: any): standing at one copy's approach point is no
+    #: permission to say Done for another node the place test confirmed instead
+    goal_approach_node: int | None = None
     excluded: frozenset[int] = frozenset()   # nodes found unreachable by the planner
     #: exploration targets already reached (or given up from nearby): frontier cells within
     #: visit_radius_m are ignored
@@ -123,6 +133,10 @@ class DecisionContext:
     #: (map x, y) -> the most unknown cells one of the robot's headings would bring into view
     #: from there (None: the camera's field of view is not known yet)
     unknown_in_view: Callable[[tuple[float, float]], int] | None = None
+    #: node id -> how well the goal image's layout fits the map round that node
+    #: (:func:`~dgn_ros.core.goal_geometry.scan_fit`); None: no goal depth, or a goal image
+    #: whose layout is too small to tell places apart
+    goal_fit: Callable[[int], float] | None = None
 
 
 @runtime_checkable
@@ -146,6 +160,7 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     surround similarities), 0 with none.
     """
     out: dict[int, tuple[float, bool]] = {}
+    alike: list[int] = []   # nodes that pass every test but the surround's: copies of the goal
     goal = ctx.goal
     gd = goal.descriptors
     use_app = ctx.cfg.goal_min_appearance > 0 and goal.appearance.size > 0
@@ -166,13 +181,33 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
         if sim is not None:
             degrees.append(sim)
             ok &= sim >= ctx.cfg.goal_min_appearance
+        if ok:
+            alike.append(nid)
         sim = appearance_similarity(goal.surround, data.get("surround", ())) \
             if use_surround else None
         if sim is not None:
             degrees.append(sim)
             ok &= sim >= ctx.cfg.goal_min_surround
         out[nid] = (float(np.mean(degrees)) if degrees else 0.0, bool(ok))
-    return out
+    return _place_test(ctx, out, alike)
+
+
+def _place_test(ctx: DecisionContext, out: dict[int, tuple[float, bool]], alike: list[int]
+                ) -> dict[int, tuple[float, bool]]:
+    """Unconfirm a confirmed goal node whose place fits the goal image's layout
+    ``goal_geometry_margin`` worse than another look-alike node's, or worse than
+    ``goal_geometry_min_fit``. The look-alikes (``alike``) pass the keypoint and appearance
+    tests, whatever their surround: copies of one asset (a node that looks otherwise is another
+    object, whatever its place; a true goal whose surround was seen badly still counts).
+    Needs the goal's depth; the fits are computed only when some node is confirmed."""
+    margin, least = ctx.cfg.goal_geometry_margin, ctx.cfg.goal_geometry_min_fit
+    if margin <= 0 or ctx.goal_fit is None or not any(ok for _, ok in out.values()):
+        return out
+    if len(alike) < 2 and least <= -1.5:
+        return out
+    fits = {nid: ctx.goal_fit(nid) for nid in alike}
+    bar = max(max(fits.values()) - margin, least)
+    return {nid: (m, ok and fits[nid] >= bar) for nid, (m, ok) in out.items()}
 
 
 def _dist(ctx: DecisionContext, nid: int) -> float:
@@ -193,7 +228,8 @@ def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
     xy = (float(p[0]), float(p[1]))
     d = _dist(ctx, best)
     what = "goal matched" if matches[best][1] else "best unconfirmed goal candidate"
-    if d <= ctx.cfg.success_radius_m or ctx.at_goal_approach:
+    at_approach = ctx.at_goal_approach and ctx.goal_approach_node in (None, best)
+    if d <= ctx.cfg.success_radius_m or at_approach:
         return Decision("done", best, xy, is_goal=True,
                         reason=f"{what} (m={matches[best][0]:.2f}) at {d:.2f} m")
     return Decision("instance", best, xy, is_goal=True,

@@ -19,6 +19,11 @@ steps; a scan ends early as soon as the goal is recognised. A full scan at every
 too many steps; ``navigator.look_at_unknown_cells`` instead turns, on reaching a frontier,
 toward the one side whose view holds the most unknown map cells (a room beside the frontier
 that the robot drove past facing elsewhere), when that side holds enough of them.
+
+The place test (``decision.goal_geometry_margin``, :mod:`dgn_ros.core.goal_geometry`): a goal
+given with its depth image is laid flat once, at the first frame, with this camera's height and
+tilt; each confirmed look-alike goal node's place is then scored against the map
+(``DecisionContext.goal_fit``, cached until the node moves or the map grows).
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from dgn_ros.core.config import DGNConfig
 from dgn_ros.core.decision import (Decision, DecisionContext, DecisionRule, GoalDescription,
                                    make_rule, preempting_goal)
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
+from dgn_ros.core.goal_geometry import GoalScan, MapLayers, goal_scan, scan_fit
 from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph
 from dgn_ros.core.matching import KeypointMatcher, MutualNearestNeighbourMatcher
 from dgn_ros.core.observation import InstanceObservation
@@ -46,6 +52,9 @@ from dgn_ros.core.vocabulary import coco_to_thor
 _MOVES = frozenset({"MoveAhead", "MoveLeft", "MoveRight", "MoveBack"})
 #: moves in a row that hit something unseen before the navigator gives up the target
 _MAX_BUMPS = 3
+#: a goal node's place fit is recomputed when the map's known cells grew by this fraction
+#: (or when the node moved)
+_GOAL_FIT_MAP_GROWTH = 0.01
 
 
 @dataclass
@@ -122,9 +131,14 @@ class Navigator:
         self.travelled_xy: list[tuple[float, float]] = []
         self._state = _StepState()
         self._goal_approach_xy: tuple[float, float] | None = None
+        self._goal_approach_node: int | None = None   # the goal node that approach was for
         self._step_xy: tuple[float, float] | None = None   # where the last step was decided
         self._narrow = False   # planning with narrow_passage_radius_m (see _step)
         self._hfov: float | None = None   # the depth camera's horizontal field of view (rad)
+        #: the goal image laid flat (goal_geometry), made from the first camera pose's mount
+        self._goal_scan: GoalScan | None = None
+        self._map_layers: MapLayers | None = None
+        self._goal_fits: dict[int, tuple[float, int, tuple[float, float]]] = {}  # fit, known, xy
         self._episode += 1
         rng = np.random.default_rng([self.cfg.decision.random_seed, self._episode])
         self._random_prior = dict(zip(self.ekg.categories, rng.random(len(self.ekg.categories))))
@@ -153,9 +167,12 @@ class Navigator:
         self.max_steps = max_steps
         cat = coco_to_thor(goal.category, set(self.ekg.categories)) or goal.category
         self.goal = GoalDescription(cat, goal.keypoints, goal.descriptors, goal.appearance,
-                                    goal.surround)
+                                    goal.surround, goal.geometry)
+        self._goal_scan = None
+        self._goal_fits = {}
         self._state = _StepState()
         self._goal_approach_xy = None
+        self._goal_approach_node = None
         self._narrow = False
         if self.cfg.navigator.scan_at_start:
             self._state.scan_turns = self._full_circle_turns() - 1
@@ -195,6 +212,9 @@ class Navigator:
                 T = np.asarray(T_map_camera, dtype=np.float64)
                 self.grid = OccupancyGrid.around(T[0, 3], T[1, 3], self.cfg.grid)
             self.grid.integrate_depth(depth_m, K, T_map_camera)
+            if robot_pose_xyyaw is not None:
+                self._make_goal_scan(np.asarray(T_map_camera, np.float64),
+                                     float(robot_pose_xyyaw[2]))
             k = np.asarray(K, dtype=np.float64).reshape(3, 3)
             self._hfov = 2.0 * math.atan2(0.5 * depth_m.shape[1], k[0, 0])
         known = set(self.ekg.categories)
@@ -211,6 +231,44 @@ class Navigator:
             self.excluded = set()
         robot_xy = None if robot_pose_xyyaw is None else robot_pose_xyyaw[:2]
         return self.ikg.add_observations(obs, self.grid, robot_xy, stamp)
+
+    def _make_goal_scan(self, T_map_camera: np.ndarray, robot_yaw: float) -> None:
+        """Lay the goal image flat once, with this camera's mount (height, tilt): the goal
+        image is assumed taken by this camera."""
+        goal = self.goal
+        if goal is None or goal.geometry is None or self._goal_scan is not None or \
+                self.cfg.decision.goal_geometry_margin <= 0:
+            return
+        c, s = math.cos(-robot_yaw), math.sin(-robot_yaw)
+        R_mount = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ T_map_camera[:3, :3]
+        scan = goal_scan(goal.geometry, R_mount, float(T_map_camera[2, 3]), self.cfg.grid)
+        empty = GoalScan(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(2))
+        self._goal_scan = scan if scan is not None else empty
+
+    def _goal_fit_function(self) -> Callable[[int], float] | None:
+        """node id -> :func:`scan_fit` of the goal scan round it, kept until the node moves
+        or the map's known cells grow by ``_GOAL_FIT_MAP_GROWTH`` (a fit costs tens of ms; a
+        robot that stands or drives through mapped rooms changes little)."""
+        scan, cfg = self._goal_scan, self.cfg.decision
+        if scan is None or self.grid is None or scan.size < cfg.goal_geometry_min_cells or \
+                scan.target_extent_m > cfg.goal_geometry_max_goal_m:
+            return None
+
+        def fit(nid: int) -> float:
+            xy = tuple(float(v) for v in self.ikg.node(nid)["position"][:2])
+            if self._map_layers is None or self._map_layers.grid is not self.grid or \
+                    self._map_layers.version != self.grid.version:
+                self._map_layers = MapLayers(self.grid)
+            known = self._map_layers.known_cells
+            kept = self._goal_fits.get(nid)
+            if kept is not None and known < kept[1] * (1.0 + _GOAL_FIT_MAP_GROWTH) and \
+                    math.dist(kept[2], xy) < 0.1:
+                return kept[0]
+            value = scan_fit(self._map_layers, scan, xy)
+            self._goal_fits[nid] = (value, known, xy)
+            return value
+
+        return fit
 
     # ---- decision + planning --------------------------------------------------------------
 
@@ -243,6 +301,7 @@ class Navigator:
 
         return DecisionContext(self.ikg, self.goal, self.prior, xy, self.grid,
                                self.cfg.decision, self.matcher, self._at_goal_approach(xy),
+                               self._goal_approach_node,
                                frozenset(self.excluded), self._exploration_marks(xy), reachable,
                                max(self.cfg.planning.robot_radius_m, self.grid.resolution)
                                / self.grid.resolution if self.grid is not None else 2.0,
@@ -252,7 +311,8 @@ class Navigator:
                                if self.cfg.decision.frontier_distance == "driving" else None,
                                travelled_xy=tuple(self.travelled_xy),
                                unknown_in_view=self._most_unknown_in_view(robot_pose)
-                               if self.cfg.decision.frontier_gain_weight_m > 0 else None)
+                               if self.cfg.decision.frontier_gain_weight_m > 0 else None,
+                               goal_fit=self._goal_fit_function())
 
     def _most_unknown_in_view(self, robot_pose: Sequence[float]
                               ) -> Callable[[tuple[float, float]], int] | None:
@@ -579,6 +639,7 @@ class Navigator:
                                   ) <= self.cfg.decision.success_radius_m
                 if near or closest:
                     self._goal_approach_xy = (pose[0], pose[1])
+                    self._goal_approach_node = dec.node_id
             else:
                 self.ikg.mark_visited(dec.node_id)
 
@@ -615,6 +676,7 @@ class Navigator:
                                   ) <= self.cfg.planning.max_approach_radius_m
             if near:
                 self._goal_approach_xy = (pose[0], pose[1])
+                self._goal_approach_node = dec.node_id
             else:
                 self.excluded.add(dec.node_id)
 

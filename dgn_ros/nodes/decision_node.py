@@ -27,7 +27,8 @@ Design (decided for issue 6):
   keeps its map the goal also starts from ikg_node's IKG (``resume_ikg``, ``ikg/get``).
 
 Goal: the goal image (with the goal's optional ``goal_depth``, which lets the goal choice
-prefer what is near) is described by perception_node's ``describe_goal_image`` service; when
+prefer what is near, and lets the navigator tell copies of the goal apart by the layout round
+them: ``decision.goal_geometry_margin``, dgn_ros.core.goal_geometry) is described by perception_node's ``describe_goal_image`` service; when
 that service is absent (or fails) the parameter ``goal_category`` is used instead, and without
 it the goal is aborted. Then the lock-step loop: wait for the observation array of the current
 frame (stamp newer than the frame used for the previous action, with a depth image of the
@@ -69,14 +70,15 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.decision import GoalDescription
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
+from dgn_ros.core.goal_geometry import GoalImageGeometry
 from dgn_ros.core.navigator import Navigator
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.nodes.diagnostics import NodeDiagnostics
 from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
 from dgn_ros.nodes.pose_source import RobotPoses, pose_parameters
-from dgn_ros.nodes.ros_conversions import (FrameError, depth_to_metres, intrinsics_matrix,
-                                          pose_matrix, sensor_qos, stamp_to_ns,
-                                          yaw_from_quaternion)
+from dgn_ros.nodes.ros_conversions import (FrameError, depth_to_metres, image_to_array,
+                                          intrinsics_matrix, pose_matrix, sensor_qos,
+                                          stamp_to_ns, yaw_from_quaternion)
 from dgn_ros.nodes.runner import run_node
 
 PARAMETERS = [
@@ -224,6 +226,7 @@ class DecisionNode(Node):
         self._arrays: OrderedDict[int, tuple[object, float]] = OrderedDict()
         self._depths: OrderedDict[int, tuple[object, float]] = OrderedDict()
         self._info = None
+        self._goal_mask = None   # the goal's mask from describe_goal_image (sensor_msgs/Image)
         self._step_done = -1
         self._base_xy: tuple[float, float] | None = None
         self._base_path = 0.0
@@ -370,7 +373,8 @@ class DecisionNode(Node):
         goal = goal_handle.request
         feedback = NavigateToImage.Feedback(step=0, state="describing_goal")
         goal_handle.publish_feedback(feedback)
-        category, keypoints, descriptors, appearance, surround = self.describe_goal(goal)
+        category, keypoints, descriptors, appearance, surround, box = self.describe_goal(goal)
+        geometry = self.goal_geometry(goal, box)
         self.reset_ikg()
         nav = Navigator(self.dgn_cfg, ExternalKnowledgeGraph.from_dict(self.ekg_dict))
         self.navigator = nav
@@ -382,8 +386,13 @@ class DecisionNode(Node):
             keypoints if p["use_goal_keypoints"] else np.zeros((0, 2), np.float32),
             descriptors if p["use_goal_keypoints"] else np.zeros((0, 0), np.float32),
             appearance if p["use_goal_appearance"] else np.zeros(0, np.float32),
-            surround if p["use_goal_appearance"] else np.zeros(0, np.float32)), max_steps)
+            surround if p["use_goal_appearance"] else np.zeros(0, np.float32),
+            geometry), max_steps)
         self.get_logger().info(f"goal: {nav.goal.category}")
+        if geometry is not None:
+            h, w = geometry.depth_m.shape
+            self.get_logger().info(f"place test: goal depth {w}x{h}, goal "
+                                   f"{'mask' if geometry.mask is not None else 'box'}")
         self.take_priors(nav)
         with self._cond:
             self._base_path = 0.0
@@ -448,14 +457,16 @@ class DecisionNode(Node):
 
     # ---- pieces of the loop ---------------------------------------------------------------
 
-    def describe_goal(self, goal) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(category, keypoints, descriptors, colour histogram, surround histogram) of the
-        goal image."""
+    def describe_goal(self, goal) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                           tuple[float, ...] | None]:
+        """(category, keypoints, descriptors, colour histogram, surround histogram, box of
+        the goal in the goal image or None) of the goal image."""
         from dgn_interfaces.srv import DescribeGoalImage
 
         p = self.params
         fallback = self.get_parameter("goal_category").value  # may be changed per goal
         reason = "describe_goal_image is not available"
+        self._goal_mask = None
         if self.describe_client.wait_for_service(timeout_sec=min(2.0, p["describe_timeout_s"])):
             req = DescribeGoalImage.Request(image=goal.goal_image, depth=goal.goal_depth)
             if goal.has_camera_info:
@@ -471,14 +482,41 @@ class DecisionNode(Node):
                 self.get_logger().info(f"goal image described: {resp.category} "
                                        f"(score {resp.score:.2f}, {len(kp)} keypoints, "
                                        f"{'a' if app.size else 'no'} colour histogram)")
-                return resp.category, kp, desc, app, sur
+                box = tuple(float(v) for v in resp.bbox)
+                self._goal_mask = resp.mask if len(resp.mask.data) else None
+                return resp.category, kp, desc, app, sur, box if box[2] > box[0] else None
             reason = ("describe_goal_image timed out" if resp is None
                       else f"describe_goal_image failed: {resp.message or 'no category'}")
         if not fallback:
             raise GoalAborted(f"{reason} and the parameter goal_category is empty")
         self.get_logger().warning(f"{reason}; using goal_category '{fallback}'")
         return (fallback, np.zeros((0, 2), np.float32), np.zeros((0, 0), np.float32),
-                np.zeros(0, np.float32), np.zeros(0, np.float32))
+                np.zeros(0, np.float32), np.zeros(0, np.float32), None)
+
+    def goal_geometry(self, goal, box: tuple[float, ...] | None) -> GoalImageGeometry | None:
+        """The goal image's depth, intrinsics and the goal's box (and mask, when
+        describe_goal_image gave one), for the place test
+        (``decision.goal_geometry_margin`` of the DGN config): None without a goal depth or a
+        box. The intrinsics are the goal's camera_info, else the robot camera's when it has
+        the goal image's size. A goal depth that cannot be used is reported and left out (the
+        goal is still searched for by its category and looks)."""
+        if box is None or not len(goal.goal_depth.data) or \
+                self.dgn_cfg.decision.goal_geometry_margin <= 0:
+            return None
+        try:
+            depth = depth_to_metres(goal.goal_depth, "goal depth image", max_m=1e9)
+            info = goal.camera_info if goal.has_camera_info else self._info
+            if info is None:
+                raise FrameError("no camera_info with the goal and none from the camera yet")
+            K = intrinsics_matrix(info, depth.shape[1], depth.shape[0], "goal camera_info")
+            mask = None
+            if self._goal_mask is not None:
+                mask = image_to_array(self._goal_mask, ("mono8",), "goal mask") > 0
+            return GoalImageGeometry(depth, K, box, mask)
+        except (FrameError, ValueError) as exc:
+            self.diag.problem(f"goal depth unusable for the place test ({exc})")
+            self.get_logger().warning(f"goal depth unusable for the place test: {exc}")
+            return None
 
     def take_priors(self, nav: Navigator) -> None:
         """The goal's EKG row from ekg_node: logged (``log_priors``) and, with

@@ -40,9 +40,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from dgn_ros.nodes.diagnostics import NodeDiagnostics
 from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
 from dgn_ros.nodes.pose_source import RobotPoses, pose_parameters
-from dgn_ros.nodes.ros_conversions import (FrameError, color_to_rgb, depth_to_metres,
-                                           image_to_array, intrinsics_matrix, pose_to_msg,
-                                           stamp_to_ns)
+from dgn_ros.nodes.ros_conversions import (FrameError, array_to_image, color_to_rgb,
+                                           depth_to_metres, image_to_array, intrinsics_matrix,
+                                           pose_to_msg, stamp_to_ns)
 from dgn_ros.nodes.runner import run_node
 from dgn_ros.nodes.sim_node import COLOR_TOPIC, DEPTH_TOPIC, INFO_TOPIC
 
@@ -413,6 +413,11 @@ class PerceptionNode(Node):
                 "f", np.ascontiguousarray(goal.appearance, np.float32).tobytes())
             response.surround = array.array(
                 "f", np.ascontiguousarray(goal.surround, np.float32).tobytes())
+            mask = goal.detection.mask
+            if mask is not None and mask.shape == rgb.shape[:2]:
+                response.mask = array_to_image(np.asarray(mask, bool).astype(np.uint8) * 255,
+                                               "mono8", request.image.header.stamp,
+                                               request.image.header.frame_id)
         points = np.asarray(goal.keypoints, np.float32)
         descriptors = np.asarray(goal.descriptors, np.float32)
         response.keypoints = array.array("f", np.ascontiguousarray(points).tobytes())

@@ -22,6 +22,7 @@ from dgn_ros.core.appearance import instance_histograms
 from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.decision import GoalDescription
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
+from dgn_ros.core.goal_geometry import GoalImageGeometry
 from dgn_ros.core.navigator import Navigator
 from dgn_ros.core.vocabulary import COCO_TO_THOR
 from dgn_ros.sim.episodes import Episode
@@ -76,7 +77,8 @@ def goal_category(frame: Frame, perception) -> str | None:
 
 def goal_description(frame: Frame, perception, min_keypoints: int = 1,
                      use_depth: bool = True) -> GoalDescription | None:
-    """What the navigator looks for: the goal image's category and F_int (Sec. III-A.1).
+    """What the navigator looks for: the goal image's category and F_int (Sec. III-A.1),
+    and with ``use_depth`` the goal image's depth (where the goal was: copies told apart).
 
     F_int is the keypoints of the goal image inside the goal detection's mask (box in onnx
     mode), from the perception's extractor. A goal with fewer than ``min_keypoints`` (the
@@ -92,11 +94,15 @@ def goal_description(frame: Frame, perception, min_keypoints: int = 1,
     category = det.category
     appearance, surround = instance_histograms(frame.rgb, det.mask, det.bbox,
                                                perception.config.appearance)
+    geometry = GoalImageGeometry(frame.depth_m, frame.K, det.bbox, det.mask) \
+        if use_depth else None
     extractor = getattr(perception, "extractor", None)
     kps = keypoints_of(frame, det, extractor) if extractor is not None else None
     if kps is None or len(kps) < min_keypoints:
-        return GoalDescription(category, appearance=appearance, surround=surround)
-    return GoalDescription(category, kps.points, kps.descriptors, appearance, surround)
+        return GoalDescription(category, appearance=appearance, surround=surround,
+                               geometry=geometry)
+    return GoalDescription(category, kps.points, kps.descriptors, appearance, surround,
+                           geometry)
 
 
 _MIN_GOAL_PIXELS = 20

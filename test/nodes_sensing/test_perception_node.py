@@ -93,6 +93,12 @@ def test_ground_truth_observations_from_sim_and_goal_description(ros_env, procs,
     assert len(ans.descriptors) == ans.descriptor_size * len(ans.keypoints) // 2
     assert len(ans.appearance) == HISTOGRAM_SIZE and sum(ans.appearance) >= 30
     assert len(ans.surround) == HISTOGRAM_SIZE and sum(ans.surround) > 0
+    # the goal's mask (ground-truth masks): inside its box, the goal image's size
+    from dgn_ros.nodes.ros_conversions import image_to_array
+    mask = image_to_array(ans.mask, ("mono8",), "goal mask") > 0
+    assert mask.shape == (HEIGHT, WIDTH) and mask.sum() >= 30
+    rows, cols = np.nonzero(mask)
+    assert x0 <= cols.min() and cols.max() <= x1 and y0 <= rows.min() and rows.max() <= y1
     # ... also with its aligned depth (sim/load_episode gives it, 16UC1 millimetres)
     assert (res.goal_depth.encoding, res.goal_depth.width, res.goal_depth.height) == \
         ("16UC1", WIDTH, HEIGHT)

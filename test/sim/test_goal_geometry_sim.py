@@ -1,0 +1,61 @@
+"""The place test in the simulator: two chairs of one asset, the goal the one in the corner."""
+
+import dataclasses
+import math
+
+import pytest
+
+from dgn_ros.sim.config import PerceptionConfig, SimulatorConfig
+from dgn_ros.sim.dgn_agent import DGNAgent, goal_description
+from dgn_ros.sim.episodes import Episode
+from dgn_ros.sim.evaluation import run_episode
+from dgn_ros.sim.house import parse_house
+from dgn_ros.sim.perception import GroundTruthPerception
+from dgn_ros.sim.simulator import HouseSimulator
+from helpers import TEST_ASSETS, box_object, rect_house
+
+# a 6 x 4 m room: the goal chair "a" in the south-west corner, a copy "b" in the open
+COPIES = rect_house(width=6.0, depth=4.0, objects=[
+    box_object("Test_Box_1", 1.0, 1.0, 0.5, oid="a"),
+    box_object("Test_Box_1", 3.5, 2.0, 0.5, oid="b")])
+GOAL_POSE = (2.0, 1.0, math.pi)          # 1 m east of "a", facing it and the wall behind
+START = (5.0, 2.0, math.pi)              # 1.5 m from the copy, facing it and "a" beyond
+
+
+def _episode(sim) -> Episode:
+    target = next(i for i, info in sim.instances.items() if info.object_id == "a")
+    return Episode("copies-0", "", 0, target, "a", "Chair", "Test_Box_1", [1.0, 1.0, 0.5],
+                   [[0.75, 0.75], [1.25, 0.75], [1.25, 1.25], [0.75, 1.25]], list(START),
+                   list(GOAL_POSE), 4.6, 1.0, 200, 0)
+
+
+def _run(margin: float):
+    with HouseSimulator(parse_house(COPIES, 0, TEST_ASSETS),
+                        SimulatorConfig(width=320, height=240)) as sim:
+        per = GroundTruthPerception(sim.instances, PerceptionConfig())
+        agent = DGNAgent(per, "dgn", 0.25, 90.0)
+        nav = agent.navigator
+        # the surround histogram alone would tell these two apart; the test is the layout's
+        nav.cfg = dataclasses.replace(nav.cfg, decision=dataclasses.replace(
+            nav.cfg.decision, goal_min_surround=0.0, goal_geometry_margin=margin))
+        return run_episode(sim, _episode(sim), agent, "dgn"), agent
+
+
+def test_goal_description_carries_the_goal_image_depth():
+    with HouseSimulator(parse_house(COPIES, 0, TEST_ASSETS),
+                        SimulatorConfig(width=320, height=240)) as sim:
+        per = GroundTruthPerception(sim.instances, PerceptionConfig())
+        frame = sim.render_at(GOAL_POSE)
+        goal = goal_description(frame, per)
+        assert goal.category == "Chair" and goal.geometry is not None
+        assert goal.geometry.depth_m.shape == (240, 320) and goal.geometry.mask.any()
+        assert goal_description(frame, per, use_depth=False).geometry is None
+
+
+@pytest.mark.parametrize("margin,found", [(0.1, True), (0.0, False)])
+def test_the_place_test_finds_the_goal_not_its_nearer_copy(margin, found):
+    r, agent = _run(margin)
+    assert r.called_done and not r.error
+    assert r.success is found, (r.final_distance, r.steps)
+    if not found:                        # without the test it says Done at the copy
+        assert r.final_distance > 2.0
