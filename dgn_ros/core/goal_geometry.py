@@ -10,12 +10,12 @@ goal-category node of the IKG the goal scan is then placed on the robot's map wi
 the node, over headings and small shifts (the node's position is the centroid of what the robot
 saw of it, not the goal image's), and :func:`scan_fit` scores the best placement: obstacles of
 the goal image that land on the map's obstacles, less those that land in space the map knows to
-be free, less free space of the goal image that the map holds occupied. On dev, before this
-test, 11 of the 33 failures of dev-B were chairs (and the like) 1.1 to 3.2 m from the goal: a
-copy, confirmed.
+be free, less free space of the goal image that the map holds occupied. Before this test 11 of
+the 33 DGN failures on dev-B were a Done at a chair 1.1 to 3.2 m from the goal chair: a copy,
+confirmed; with it 9 of them found the goal chair.
 
 The goal image is assumed taken by the robot's own camera (the same height and tilt; the
-navigator takes them from its first camera pose), as the paper's goal images are.
+navigator takes them from its first camera pose), as the simulator's goal images are.
 """
 
 from __future__ import annotations
@@ -64,8 +64,8 @@ class GoalScan:
     occupied_xy: np.ndarray
     free_xy: np.ndarray
     target_xy: np.ndarray
-    #: how far the goal's visible part spreads (metres, 5th to 95th percentile along its
-    #: longer axis): a bed's centroid seen from 1 m is not its node's centroid
+    #: how far the goal's visible part spreads (metres, 5th to 95th percentile, the larger of
+    #: its forward and sideways spreads): a bed's centroid seen from 1 m is not its node's
     target_extent_m: float = 0.0
 
     @property

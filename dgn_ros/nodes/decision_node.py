@@ -27,10 +27,11 @@ Design (decided for issue 6):
   keeps its map the goal also starts from ikg_node's IKG (``resume_ikg``, ``ikg/get``).
 
 Goal: the goal image (with the goal's optional ``goal_depth``, which lets the goal choice
-prefer what is near, and lets the navigator tell copies of the goal apart by the layout round
-them: ``decision.goal_geometry_margin``, dgn_ros.core.goal_geometry) is described by perception_node's ``describe_goal_image`` service; when
-that service is absent (or fails) the parameter ``goal_category`` is used instead, and without
-it the goal is aborted. Then the lock-step loop: wait for the observation array of the current
+prefer what is near, and the navigator tell copies of the goal apart by the layout round them:
+the place test, ``decision.goal_geometry_margin`` of the DGN config, dgn_ros.core.goal_geometry)
+is described by perception_node's ``describe_goal_image`` service; when that service is absent
+(or fails) the parameter ``goal_category`` is used instead, and without it the goal is aborted.
+Then the lock-step loop: wait for the observation array of the current
 frame (stamp newer than the frame used for the previous action, with a depth image of the
 same stamp; the first frame of a goal is the newest depth frame received), ``navigator.step``
 -> action, publish ``dgn/action`` (DiscreteAction, increasing
@@ -226,7 +227,6 @@ class DecisionNode(Node):
         self._arrays: OrderedDict[int, tuple[object, float]] = OrderedDict()
         self._depths: OrderedDict[int, tuple[object, float]] = OrderedDict()
         self._info = None
-        self._goal_mask = None   # the goal's mask from describe_goal_image (sensor_msgs/Image)
         self._step_done = -1
         self._base_xy: tuple[float, float] | None = None
         self._base_path = 0.0
@@ -373,8 +373,9 @@ class DecisionNode(Node):
         goal = goal_handle.request
         feedback = NavigateToImage.Feedback(step=0, state="describing_goal")
         goal_handle.publish_feedback(feedback)
-        category, keypoints, descriptors, appearance, surround, box = self.describe_goal(goal)
-        geometry = self.goal_geometry(goal, box)
+        category, keypoints, descriptors, appearance, surround, box, mask = \
+            self.describe_goal(goal)
+        geometry = self.goal_geometry(goal, box, mask)
         self.reset_ikg()
         nav = Navigator(self.dgn_cfg, ExternalKnowledgeGraph.from_dict(self.ekg_dict))
         self.navigator = nav
@@ -457,16 +458,15 @@ class DecisionNode(Node):
 
     # ---- pieces of the loop ---------------------------------------------------------------
 
-    def describe_goal(self, goal) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                           tuple[float, ...] | None]:
+    def describe_goal(self, goal) -> tuple:
         """(category, keypoints, descriptors, colour histogram, surround histogram, box of
-        the goal in the goal image or None) of the goal image."""
+        the goal in the goal image or None, its mask as a sensor_msgs/Image or None) of the
+        goal image."""
         from dgn_interfaces.srv import DescribeGoalImage
 
         p = self.params
         fallback = self.get_parameter("goal_category").value  # may be changed per goal
         reason = "describe_goal_image is not available"
-        self._goal_mask = None
         if self.describe_client.wait_for_service(timeout_sec=min(2.0, p["describe_timeout_s"])):
             req = DescribeGoalImage.Request(image=goal.goal_image, depth=goal.goal_depth)
             if goal.has_camera_info:
@@ -483,17 +483,18 @@ class DecisionNode(Node):
                                        f"(score {resp.score:.2f}, {len(kp)} keypoints, "
                                        f"{'a' if app.size else 'no'} colour histogram)")
                 box = tuple(float(v) for v in resp.bbox)
-                self._goal_mask = resp.mask if len(resp.mask.data) else None
-                return resp.category, kp, desc, app, sur, box if box[2] > box[0] else None
+                return (resp.category, kp, desc, app, sur, box if box[2] > box[0] else None,
+                        resp.mask if len(resp.mask.data) else None)
             reason = ("describe_goal_image timed out" if resp is None
                       else f"describe_goal_image failed: {resp.message or 'no category'}")
         if not fallback:
             raise GoalAborted(f"{reason} and the parameter goal_category is empty")
         self.get_logger().warning(f"{reason}; using goal_category '{fallback}'")
         return (fallback, np.zeros((0, 2), np.float32), np.zeros((0, 0), np.float32),
-                np.zeros(0, np.float32), np.zeros(0, np.float32), None)
+                np.zeros(0, np.float32), np.zeros(0, np.float32), None, None)
 
-    def goal_geometry(self, goal, box: tuple[float, ...] | None) -> GoalImageGeometry | None:
+    def goal_geometry(self, goal, box: tuple[float, ...] | None,
+                      mask_msg=None) -> GoalImageGeometry | None:
         """The goal image's depth, intrinsics and the goal's box (and mask, when
         describe_goal_image gave one), for the place test
         (``decision.goal_geometry_margin`` of the DGN config): None without a goal depth or a
@@ -509,9 +510,8 @@ class DecisionNode(Node):
             if info is None:
                 raise FrameError("no camera_info with the goal and none from the camera yet")
             K = intrinsics_matrix(info, depth.shape[1], depth.shape[0], "goal camera_info")
-            mask = None
-            if self._goal_mask is not None:
-                mask = image_to_array(self._goal_mask, ("mono8",), "goal mask") > 0
+            mask = None if mask_msg is None else \
+                image_to_array(mask_msg, ("mono8",), "goal mask") > 0
             return GoalImageGeometry(depth, K, box, mask)
         except (FrameError, ValueError) as exc:
             self.diag.problem(f"goal depth unusable for the place test ({exc})")

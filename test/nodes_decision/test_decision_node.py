@@ -190,3 +190,49 @@ def test_observation_array_conversion():
     o.descriptor_size = 5
     with pytest.raises(FrameError, match="12 descriptor values for 3 keypoints x 5"):
         observations_from_msg(arr)
+
+
+def test_goal_geometry_from_the_goal_message_and_its_bad_input():
+    """decision_node's input to the place test: the goal's depth with its camera_info (or the
+    camera's) and the goal's mask; what it cannot use is reported and left out."""
+    import types
+
+    from dgn_interfaces.action import NavigateToImage
+
+    from dgn_ros.core.config import load_config
+    from dgn_ros.nodes.decision_node import DecisionNode
+    from dgn_ros.nodes.ros_conversions import array_to_image, camera_info_from_k
+
+    problems, warnings = [], []
+    node = types.SimpleNamespace(
+        dgn_cfg=load_config(), _info=None,
+        diag=types.SimpleNamespace(problem=problems.append),
+        get_logger=lambda: types.SimpleNamespace(warning=warnings.append))
+    K = np.array([[4.0, 0, 3.5], [0, 4.0, 2.5], [0, 0, 1]])
+    goal = NavigateToImage.Goal(goal_depth=array_to_image(np.full((6, 8), 1500, np.uint16),
+                                                          "16UC1"),
+                                has_camera_info=True, camera_info=camera_info_from_k(K, 8, 6))
+    mask = np.zeros((6, 8), np.uint8)
+    mask[2:4, 3:5] = 255
+    geo = DecisionNode.goal_geometry(node, goal, (3.0, 2.0, 5.0, 4.0),
+                                     array_to_image(mask, "mono8"))
+    assert geo.depth_m[0, 0] == pytest.approx(1.5) and np.allclose(geo.K, K)
+    assert geo.mask.sum() == 4 and geo.box_xyxy == (3.0, 2.0, 5.0, 4.0)
+    assert DecisionNode.goal_geometry(node, goal, (3.0, 2.0, 5.0, 4.0)).mask is None
+    assert not problems
+    # no box (the goal_category fallback) or no depth: no test, nothing to report
+    assert DecisionNode.goal_geometry(node, goal, None) is None
+    assert DecisionNode.goal_geometry(node, NavigateToImage.Goal(), (3.0, 2.0, 5.0, 4.0)) is None
+    assert not problems
+    # intrinsics of another size; none at all; a depth in the wrong encoding
+    goal.camera_info = camera_info_from_k(K, 16, 12)
+    assert DecisionNode.goal_geometry(node, goal, (3.0, 2.0, 5.0, 4.0)) is None
+    assert "goal camera_info: describes 16x12 but the image is 8x6" in problems[-1]
+    goal.has_camera_info = False
+    assert DecisionNode.goal_geometry(node, goal, (3.0, 2.0, 5.0, 4.0)) is None
+    assert "no camera_info with the goal and none from the camera yet" in problems[-1]
+    node._info = camera_info_from_k(K, 8, 6)               # the camera's, of the same size
+    assert DecisionNode.goal_geometry(node, goal, (3.0, 2.0, 5.0, 4.0)) is not None
+    goal.goal_depth = array_to_image(np.zeros((6, 8, 3), np.uint8), "rgb8")
+    assert DecisionNode.goal_geometry(node, goal, (3.0, 2.0, 5.0, 4.0)) is None
+    assert "goal depth image" in problems[-1] and len(warnings) == len(problems) == 3
