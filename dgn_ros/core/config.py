@@ -157,10 +157,10 @@ class DecisionConfig:
     #: goal-category node is taken as the goal instead of exploring on (0: only when nothing
     #: is left to explore).
     guess_reserve_steps: int = field(default=80, metadata=value_range(0))
-    #: With the goal image's depth: a goal-category node whose place fits the goal image's
-    #: layout (:func:`dgn_ros.core.goal_geometry.scan_fit`) this much worse than another
-    #: goal-category node's does is not confirmed (copies of one asset round one table);
-    #: 0: off.
+    #: With the goal image's depth (the place test): a confirmed goal node whose place fits
+    #: the goal image's layout (:func:`dgn_ros.core.goal_geometry.scan_fit`) this much worse
+    #: than another look-alike's (a goal-category node passing the keypoint and appearance
+    #: tests) is not confirmed: copies of one asset round one table; 0: off.
     goal_geometry_margin: float = field(default=0.1, metadata=value_range(0.0, 2.0))
     #: ... and one whose place fits it worse than this (more of the goal image's obstacles
     #: land in the map's free space than on its obstacles below 0), even when no other
