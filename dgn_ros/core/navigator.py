@@ -256,14 +256,16 @@ class Navigator:
 
         def fit(nid: int) -> float:
             xy = tuple(float(v) for v in self.ikg.node(nid)["position"][:2])
-            if self._map_layers is None or self._map_layers.grid is not self.grid or \
-                    self._map_layers.version != self.grid.version:
-                self._map_layers = MapLayers(self.grid)
-            known = self._map_layers.known_cells
+            layers = self._map_layers
+            fresh = layers is not None and layers.grid is self.grid and \
+                layers.version == self.grid.version
+            known = layers.known_cells if fresh else int(self.grid.observed.sum())
             kept = self._goal_fits.get(nid)
             if kept is not None and known < kept[1] * (1.0 + _GOAL_FIT_MAP_GROWTH) and \
                     math.dist(kept[2], xy) < 0.1:
                 return kept[0]
+            if not fresh:   # the distance transform only when a fit is due
+                self._map_layers = MapLayers(self.grid)
             value = scan_fit(self._map_layers, scan, xy)
             self._goal_fits[nid] = (value, known, xy)
             return value
