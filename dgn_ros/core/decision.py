@@ -157,7 +157,8 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     tells copies of one asset in different rooms apart). The node is confirmed when every
     applicable test passes - with none, a category-only goal, every goal-category node is. m
     is the mean of the applicable degrees (the keypoint match degree, the appearance and
-    surround similarities), 0 with none.
+    surround similarities), 0 with none. With the goal image's depth the place test
+    (:func:`_place_test`) may then withdraw a confirmation; it leaves m as it is.
     """
     out: dict[int, tuple[float, bool]] = {}
     alike: list[int] = []   # nodes that pass every test but the surround's: copies of the goal
