@@ -69,7 +69,7 @@ planning:                         # Sec. III-C
   robot_radius_m: 0.2
   approach_radius_m: 0.8
   max_approach_radius_m: 2.0
-  narrow_passage_radius_m: 0.1     # nothing left to go to: inflate by this instead (a doorway narrowed shut)
+  narrow_passage_radius_m: 0.1     # no frontier reachable: inflate by this instead until one is reached (a doorway narrowed shut)
   max_detour_ratio: 3.0             # a sub-target (not the goal) farther to drive than this x the line + 2 m: given up; 0: off
   unknown_is_blocked: false
   move_step_m: 0.25
@@ -85,3 +85,4 @@ navigator:                        # ablations (Table III), look-around scans
   look_at_unknown_cells: 300      # on reaching one: turn to the side whose view holds the most unknown cells, if at least this many; 0: off
   keep_instance_target: true      # a path to an instance cut short: re-planned to the same instance, not decided again
   retry_given_up_beyond_m: 3.0    # a given-up exploration target is tried again once the robot is this far from where it gave up; 0: never
+  look_before_done: true          # a full circle at the goal before its first Done, when the place test can run (copies seen)

@@ -216,9 +216,10 @@ class PlanningConfig:
     approach_radius_m: float = field(default=0.8, metadata=value_range(0.0, lo_open=True))
     #: When nothing is free within the approach radius, widen it up to this.
     max_approach_radius_m: float = field(default=2.0, metadata=value_range(0.0, lo_open=True))
-    #: Once nothing is left to go to, obstacles are inflated by this instead of
-    #: robot_radius_m for the rest of the goal: the map's noise can narrow a doorway the robot
-    #: has driven through until it seals the rest of the house off (>= robot_radius_m: off).
+    #: Once no frontier is reachable (before the coverage search and the best guess),
+    #: obstacles are inflated by this instead of robot_radius_m until the next exploration
+    #: target is reached: the map's noise, or furniture beside a doorway, can narrow it shut
+    #: and seal the rest of the house off (>= robot_radius_m: off).
     narrow_passage_radius_m: float = field(default=0.1, metadata=value_range(0.0, 5.0))
     #: A sub-target that is not the goal (a frontier, an object of another category) whose
     #: path is longer than this times the straight line (plus 2 m) is given up like an
@@ -264,6 +265,11 @@ class NavigatorConfig:
     #: many metres of where it gave up: a detour from one place is the way on from another
     #: (0: given up for the rest of the goal).
     retry_given_up_beyond_m: float = field(default=3.0, metadata=value_range(0.0))
+    #: Before the first Done of a goal whose place test can run (the goal image's depth),
+    #: turn through a full circle at the goal and decide again: the place test needs the
+    #: copies to compare, and a chair seen first was confirmed before the one beside it,
+    #: the goal, had come into view (turning adds no path length).
+    look_before_done: bool = True
 
 
 @dataclass

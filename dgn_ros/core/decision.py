@@ -26,7 +26,8 @@ Both rules share the goal test and the exploration fallback:
   test applied when both sides carry the feature; with the goal image's depth, a node whose
   place fits the goal image's layout ``goal_geometry_margin`` worse than another look-alike's
   (or worse than ``goal_geometry_min_fit``) is not confirmed (the place test,
-  :mod:`dgn_ros.core.goal_geometry`: copies of one asset round one table);
+  :mod:`dgn_ros.core.goal_geometry`: copies of one asset round one table), and of several
+  confirmed the best-fitting is the goal;
   with neither (a category-only goal) any goal-category node matches. A matched goal always
   wins; the decision is ``done`` once the robot is within ``success_radius_m`` of it (or the
   navigator reports it stands at its approach point). Unmatched goal-category nodes stay
@@ -34,8 +35,11 @@ Both rules share the goal test and the exploration fallback:
   closer, before the correlated objects;
 * with no candidate the robot explores the *nearest frontier* (free cells bordering unknown
   space, clusters of at least ``min_frontier_cells``), target = the frontier cell nearest to
-  the robot; with no frontier either, the nearest place the robot has not passed within
-  ``coverage_radius_m`` (small objects are seen only from close by); with none left, the best
+  the robot; with no frontier reachable at the robot's radius, the navigator first plans with
+  its narrow-passage inflation (``DecisionContext.can_narrow``: furniture beside a doorway
+  may have closed it on the map); with no frontier either, the nearest place the robot has
+  not passed within ``coverage_radius_m`` (small objects are seen only from close by); with
+  none left, the best
   unmatched goal-category node (highest m, then nearest) is taken as the goal - a best guess
   rather than giving up - and without one the decision is ``none``. The best guess also
   comes before exploring once the goal's step budget is nearly spent (``guess_reserve_steps``
@@ -133,6 +137,10 @@ class DecisionContext:
     #: (map x, y) -> the most unknown cells one of the robot's headings would bring into view
     #: from there (None: the camera's field of view is not known yet)
     unknown_in_view: Callable[[tuple[float, float]], int] | None = None
+    #: the navigator could still plan with its thinner narrow-passage inflation: with no
+    #: frontier reachable at the robot's radius the decision is ``none`` (the navigator
+    #: switches and decides again) before the coverage search and the best guess
+    can_narrow: bool = False
     #: node id -> how well the goal image's layout fits the map round that node
     #: (:func:`~dgn_ros.core.goal_geometry.scan_fit`); None: no goal depth, or a goal image
     #: whose layout is too small to tell places apart
@@ -211,6 +219,17 @@ def _place_test(ctx: DecisionContext, out: dict[int, tuple[float, bool]], alike:
     return {nid: (m, ok and fits[nid] >= bar) for nid, (m, ok) in out.items()}
 
 
+def _place_fits(ctx: DecisionContext, confirmed: list[int]) -> dict[int, float] | None:
+    """The place test's fits of several confirmed goal nodes, or None (one node, or no
+    place test). Confirmed copies of one asset differ in m only by how each was seen (their
+    appearance and surround are alike), so the fit, the one feature that tells them apart,
+    ranks them: on dev-C (a third dev set) this won dev-123-0 and dev-57-0, where the best m
+    was a copy and the best fit the goal. The fits are the ones the place test computed."""
+    if len(confirmed) < 2 or ctx.cfg.goal_geometry_margin <= 0 or ctx.goal_fit is None:
+        return None
+    return {nid: ctx.goal_fit(nid) for nid in confirmed}
+
+
 def _dist(ctx: DecisionContext, nid: int) -> float:
     p = ctx.ikg.node(nid)["position"]
     return math.hypot(p[0] - ctx.robot_xy[0], p[1] - ctx.robot_xy[1])
@@ -218,13 +237,18 @@ def _dist(ctx: DecisionContext, nid: int) -> float:
 
 def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
                    unconfirmed: bool = False) -> Decision | None:
-    """Approach the best confirmed goal node, or say Done at it. With ``unconfirmed`` (nothing
-    else is left to explore) the best goal-category node counts even though its features did
-    not confirm it: the robot's best guess beats giving up."""
+    """Approach the best confirmed goal node, or say Done at it: the highest m, nearest on a
+    tie, or among several confirmed with the place test, the best fit (:func:`_place_fits`).
+    With ``unconfirmed`` (nothing else is left to explore) the best goal-category node counts
+    even though its features did not confirm it: the robot's best guess beats giving up."""
     pool = [nid for nid, (_, ok) in matches.items() if ok or unconfirmed]
     if not pool:
         return None
-    best = min(pool, key=lambda n: (-matches[n][0], _dist(ctx, n), n))
+    fits = _place_fits(ctx, pool) if not unconfirmed else None
+    if fits is not None:
+        best = min(pool, key=lambda n: (-fits[n], -matches[n][0], _dist(ctx, n), n))
+    else:
+        best = min(pool, key=lambda n: (-matches[n][0], _dist(ctx, n), n))
     p = ctx.ikg.node(best)["position"]
     xy = (float(p[0]), float(p[1]))
     d = _dist(ctx, best)
@@ -260,12 +284,18 @@ def _budget_nearly_spent(ctx: DecisionContext) -> bool:
 def _explore_or_best_guess(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
                            explore: Callable[[DecisionContext], "Decision"]) -> "Decision":
     """Explore; when nothing is left to explore, or the step budget is nearly spent
-    (``guess_reserve_steps``), go to the best unconfirmed goal candidate."""
+    (``guess_reserve_steps``), go to the best unconfirmed goal candidate. Nothing is left
+    once no frontier is reachable at the narrow-passage inflation either (``can_narrow``)
+    and the coverage search is done."""
     if _budget_nearly_spent(ctx):
         guess = _goal_decision(ctx, matches, unconfirmed=True)
         if guess is not None:
             return guess
     d = explore(ctx)
+    if d.kind == "none" and ctx.can_narrow and ctx.grid is not None:
+        # a doorway beside furniture is often closed at the robot's inflation: the rooms
+        # beyond it are worth more than the nooks the coverage search would visit first
+        return Decision("none", reason="no frontier reachable at the robot's radius")
     if d.kind == "none":
         covered = cover_unvisited(ctx)
         if covered.kind == "explore":

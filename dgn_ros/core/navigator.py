@@ -23,7 +23,14 @@ that the robot drove past facing elsewhere), when that side holds enough of them
 The place test (``decision.goal_geometry_margin``, :mod:`dgn_ros.core.goal_geometry`): a goal
 given with its depth image is laid flat once, at the first frame, with this camera's height and
 tilt; each confirmed look-alike goal node's place is then scored against the map
-(``DecisionContext.goal_fit``, cached until the node moves or the map grows).
+(``DecisionContext.goal_fit``, cached until the node moves or the map grows). Before the first
+Done of such a goal the robot turns through a full circle at it (``navigator.look_before_done``;
+this scan is not cut short by the goal in sight): a copy seen alone has nothing to be compared
+with, and the goal often stands beside it.
+
+A doorway closed on the map at the robot's inflation (furniture beside it, the map's noise) is
+planned through at ``planning.narrow_passage_radius_m`` once no frontier is reachable, before
+the coverage search of the rooms already seen, until the next exploration target is reached.
 """
 
 from __future__ import annotations
@@ -85,8 +92,14 @@ class _StepState:
     last_pose: tuple[float, float, float] | None = None
     scan_turns: int = 0   # turns of a look-around scan still to come
     scan_action: str = "RotateLeft"   # ... and their direction
+    scan_past_goal: bool = False   # ... not cut short by a goal in sight (the look before Done)
     steps: int = 0        # actions returned since set_goal
     bumps: int = 0        # moves in a row that left the robot where it stood
+
+
+#: The look before Done redirects the robot only to a copy this near the goal node it was made
+#: for: copies round one table (dev-B's stood 1.1 to 3.2 m from the goal chair).
+_LOOK_BEFORE_DONE_RADIUS_M = 3.5
 
 
 def _first_ring(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
@@ -134,6 +147,10 @@ class Navigator:
         self._goal_approach_node: int | None = None   # the goal node that approach was for
         self._step_xy: tuple[float, float] | None = None   # where the last step was decided
         self._narrow = False   # planning with narrow_passage_radius_m (see _step)
+        self._looked_before_done = False   # the look-around before Done was made (this goal)
+        #: the goal node's position the look before Done was made for, until the decision
+        #: after it
+        self._look_xy: tuple[float, float] | None = None
         self._hfov: float | None = None   # the depth camera's horizontal field of view (rad)
         #: the goal image laid flat (goal_geometry), made from the first camera pose's mount
         self._goal_scan: GoalScan | None = None
@@ -174,6 +191,8 @@ class Navigator:
         self._goal_approach_xy = None
         self._goal_approach_node = None
         self._narrow = False
+        self._looked_before_done = False
+        self._look_xy = None
         if self.cfg.navigator.scan_at_start:
             self._state.scan_turns = self._full_circle_turns() - 1
 
@@ -314,7 +333,14 @@ class Navigator:
                                travelled_xy=tuple(self.travelled_xy),
                                unknown_in_view=self._most_unknown_in_view(robot_pose)
                                if self.cfg.decision.frontier_gain_weight_m > 0 else None,
-                               goal_fit=self._goal_fit_function())
+                               goal_fit=self._goal_fit_function(),
+                               can_narrow=self._can_narrow())
+
+    def _can_narrow(self) -> bool:
+        """Planning could still switch to ``narrow_passage_radius_m`` (see :meth:`_step`)."""
+        p = self.cfg.planning
+        return (not self._narrow and self.grid is not None
+                and p.narrow_passage_radius_m < p.robot_radius_m)
 
     def _most_unknown_in_view(self, robot_pose: Sequence[float]
                               ) -> Callable[[tuple[float, float]], int] | None:
@@ -487,11 +513,12 @@ class Navigator:
         elif st.last_action in _MOVES:
             st.bumps = 0
         if st.scan_turns > 0:
-            if self.goal_in_sight(pose) is not None:
+            if not st.scan_past_goal and self.goal_in_sight(pose) is not None:
                 st.scan_turns = 0  # the goal is in sight: go for it
             else:
                 st.scan_turns -= 1
                 return self._turn(pose, st.scan_action)
+        st.scan_past_goal = False
         replan = not st.queue or st.plan is None
         if not replan and st.expected_pose is not None:
             ex = st.expected_pose
@@ -519,14 +546,23 @@ class Navigator:
                 return self._emit(pose)
         for _ in range(4):  # a reached target may need another decision at once
             decision = self.decide(pose)
+            look_xy, self._look_xy = self._look_xy, None
+            if look_xy is not None and not (
+                    decision.kind == "instance" and decision.is_goal and
+                    decision.target_xy is not None and
+                    math.dist(decision.target_xy, look_xy) <= _LOOK_BEFORE_DONE_RADIUS_M):
+                decision = dataclasses.replace(decision, kind="done",
+                                               reason="the goal, after the look before Done")
             if decision.kind == "done":
                 st.plan, st.queue = None, []
+                if self._look_before_done(decision):
+                    return self._turn(pose, st.scan_action)
                 return "Done"
             if decision.kind == "none":
-                if (not self._narrow and self.grid is not None
-                        and p.narrow_passage_radius_m < p.robot_radius_m):
+                if self._can_narrow():
                     # nothing reachable at the robot's radius: the map may have narrowed a
-                    # doorway shut; plan with the thinner inflation for the rest of the goal
+                    # doorway shut; plan with the thinner inflation until an exploration
+                    # target is reached (see _reached)
                     self._narrow = True
                     continue
                 break
@@ -583,6 +619,23 @@ class Navigator:
             return None
         return new
 
+    def _look_before_done(self, decision: Decision) -> bool:
+        """Start the look-around before the goal's first Done (``navigator.look_before_done``)
+        when the place test can run; True when it started. The robot decides again after it:
+        Done, or a copy within ``_LOOK_BEFORE_DONE_RADIUS_M`` of the goal node that the place
+        test now prefers. A copy the look shows farther off (another room, through a door) is
+        no reason to leave: the place test fits a bed split into several nodes worse than a
+        bed elsewhere (dev-28-0)."""
+        st = self._state
+        if not self.cfg.navigator.look_before_done or self._looked_before_done or \
+                self.cfg.decision.goal_geometry_margin <= 0 or self._goal_fit_function() is None:
+            return False
+        self._looked_before_done = True
+        self._look_xy = decision.target_xy
+        st.scan_turns, st.scan_action, st.scan_past_goal = \
+            self._full_circle_turns() - 1, "RotateLeft", True
+        return True
+
     def _full_circle_turns(self) -> int:
         return max(1, int(round(360.0 / self.cfg.planning.rotate_step_deg)))
 
@@ -629,6 +682,9 @@ class Navigator:
         dec = plan.decision
         if dec.kind == "explore":
             self.explored_xy.append(plan.goal_xy)
+            # the narrow passage, if one was planned through, is behind: paths at the thin
+            # inflation graze furniture (collisions), so it is kept only while needed
+            self._narrow = False
             if self.cfg.navigator.scan_at_frontier and not closest:
                 self._state.scan_turns = self._full_circle_turns() - 1
                 self._state.scan_action = "RotateLeft"

@@ -142,6 +142,19 @@ def test_place_test_compares_look_alikes_only_and_has_a_floor():
     assert ok == {0: False, 1: False}
 
 
+def test_of_several_confirmed_copies_the_best_fitting_is_the_goal():
+    """Both copies stay confirmed within the margin; the robot goes to the one whose place
+    fits better, not to the nearer one or the one seen better (m)."""
+    ikg = _two_copies()
+    fits = {0: 0.65, 1: 0.7}
+    assert all(ok for _, ok in goal_match_degrees(_ctx(ikg, fits)).values())
+    d = PriorityRule().decide(_ctx(ikg, fits))
+    assert d.is_goal and d.node_id == 1
+    assert PriorityRule().decide(_ctx(ikg, fits, margin=0.0)).node_id == 0   # test off: nearer
+    assert PriorityRule().decide(_ctx(ikg, None)).node_id == 0               # no goal depth
+    assert PriorityRule().decide(_ctx(ikg, {0: 0.7, 1: 0.65})).node_id == 0
+
+
 def test_done_at_one_copy_is_no_permission_for_another():
     ikg = _two_copies()
     fits = {0: 0.3, 1: 0.7}

@@ -410,6 +410,43 @@ def test_a_doorway_the_inflation_seals_is_planned_through_once_nothing_else_is_l
     assert not off._narrow and off._state.plan is None
 
 
+def test_a_sealed_doorway_is_tried_before_the_coverage_search(ekg):
+    """The same room with the coverage search on: its corners lie farther than 1.5 m from the
+    robot, so the search used to tour them before the doorway (dev-10-0: 140 steps of nooks
+    before the narrow inflation opened the way to the goal's room; dev-55-0 went to a wrong
+    guess instead). The rooms beyond come first now; the corners stay for later."""
+    nav = _room_navigator(ekg, **{"navigator.scan_at_start": False})
+    grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 40))
+    xs, ys = np.meshgrid(np.arange(-1.95, 1.95, 0.05), np.arange(-1.95, 1.95, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    wall = [(1.05, y) for y in np.arange(-1.95, 1.95, 0.05) if abs(y) > 0.2]
+    box = [(x, y) for x in np.arange(-1.95, 1.0, 0.05) for y in (-1.95, 1.95)] + \
+          [(-1.95, y) for y in np.arange(-1.95, 1.95, 0.05)]
+    for _ in range(5):
+        grid.mark_obstacles(np.array(wall + box))
+    nav.grid = grid
+    from dgn_ros.core.decision import cover_unvisited
+    ctx = nav._context((0.0, 0.0, 0.0))
+    assert ctx.can_narrow and cover_unvisited(ctx).kind == "explore"   # corners to cover
+    nav.step([], None, None, None, (0.0, 0.0, 0.0))
+    assert nav._narrow and nav._state.plan.decision.target_xy[0] > 1.0   # through the door
+    assert not nav._context((0.0, 0.0, 0.0)).can_narrow
+
+
+def test_after_the_look_before_done_only_a_copy_nearby_is_gone_to(ekg):
+    """The look before Done was made for a goal node at (1, 0). A goal node the decision
+    prefers after it within 3.5 m is approached (a copy round the same table); one 5 m off is
+    not: the robot says Done where it stands (dev-28-0: a bed in another room)."""
+    from dgn_ros.core.decision import Decision
+
+    for target, done in (((6.0, 0.0), True), ((2.0, 0.5), False)):
+        nav = _room_navigator(ekg, **{"navigator.scan_at_start": False})
+        nav._look_xy = (1.0, 0.0)
+        nav.decide = lambda pose, t=target: Decision("instance", 7, t, is_goal=True)
+        assert (nav.step([], None, None, None, (0.0, 0.0, 0.0)) == "Done") is done
+        assert nav._look_xy is None                 # only the decision after the look
+
+
 def test_a_correlated_object_behind_a_long_wall_is_not_toured_to(ekg):
     """planning.max_detour_ratio: a bed 2 m away behind a wall whose only gap is 8 m off is
     a 17 m drive; that sub-target is given up like an unreachable one. An instance of the

@@ -22,23 +22,30 @@ GOAL_POSE = (2.0, 1.0, math.pi)          # 1 m east of "a", facing it and the wa
 START = (5.0, 2.0, math.pi)              # 1.5 m from the copy, facing it and "a" beyond
 
 
-def _episode(sim) -> Episode:
+#: 1 m west of the copy, facing it: the goal chair is behind, out of view
+BESIDE_COPY = (2.5, 2.0, 0.0)
+
+
+def _episode(sim, start=START) -> Episode:
     target = next(i for i, info in sim.instances.items() if info.object_id == "a")
     return Episode("copies-0", "", 0, target, "a", "Chair", "Test_Box_1", [1.0, 1.0, 0.5],
-                   [[0.75, 0.75], [1.25, 0.75], [1.25, 1.25], [0.75, 1.25]], list(START),
+                   [[0.75, 0.75], [1.25, 0.75], [1.25, 1.25], [0.75, 1.25]], list(start),
                    list(GOAL_POSE), 4.6, 1.0, 200, 0)
 
 
-def _run(margin: float):
+def _run(margin: float, start=START, scan_at_start: bool = True, look_before_done: bool = True):
     with HouseSimulator(parse_house(COPIES, 0, TEST_ASSETS),
                         SimulatorConfig(width=320, height=240)) as sim:
         per = GroundTruthPerception(sim.instances, PerceptionConfig())
         agent = DGNAgent(per, "dgn", 0.25, 90.0)
         nav = agent.navigator
         # the surround histogram alone would tell these two apart; the test is the layout's
-        nav.cfg = dataclasses.replace(nav.cfg, decision=dataclasses.replace(
-            nav.cfg.decision, goal_min_surround=0.0, goal_geometry_margin=margin))
-        return run_episode(sim, _episode(sim), agent, "dgn"), agent
+        nav.cfg = dataclasses.replace(
+            nav.cfg, decision=dataclasses.replace(
+                nav.cfg.decision, goal_min_surround=0.0, goal_geometry_margin=margin),
+            navigator=dataclasses.replace(nav.cfg.navigator, scan_at_start=scan_at_start,
+                                          look_before_done=look_before_done))
+        return run_episode(sim, _episode(sim, start), agent, "dgn"), agent
 
 
 def test_goal_description_carries_the_goal_image_depth():
@@ -59,3 +66,15 @@ def test_the_place_test_finds_the_goal_not_its_nearer_copy(margin, found):
     assert r.success is found, (r.final_distance, r.steps)
     if not found:                        # without the test it says Done at the copy
         assert r.final_distance > 2.0
+
+
+@pytest.mark.parametrize("look,found", [(True, True), (False, False)])
+def test_a_copy_seen_alone_is_not_the_goal_once_the_robot_looked_around(look, found):
+    """The robot starts beside the copy, the goal chair behind it: the copy is the only
+    look-alike known, so the place test has nothing to compare it with. The look-around
+    before Done brings the goal chair into view; without it the robot says Done at once."""
+    r, agent = _run(0.1, start=BESIDE_COPY, scan_at_start=False, look_before_done=look)
+    assert r.called_done and not r.error
+    assert r.success is found, (r.final_distance, r.steps)
+    if not found:
+        assert r.steps <= 2 and r.final_distance > 1.0
