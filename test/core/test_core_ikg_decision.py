@@ -384,6 +384,19 @@ def test_cover_unvisited_picks_the_nearest_place_not_yet_passed():
     assert decide([(0.5, 1.0)], radius=0.0).kind == "none"              # off
 
 
+def _sealed_doorway_grid() -> OccupancyGrid:
+    """A mapped 3 x 4 m room, its east wall at x = 1 with a 0.4 m doorway (unknown beyond)."""
+    grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 40))
+    xs, ys = np.meshgrid(np.arange(-1.95, 1.95, 0.05), np.arange(-1.95, 1.95, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    wall = [(1.05, y) for y in np.arange(-1.95, 1.95, 0.05) if abs(y) > 0.2]
+    box = [(x, y) for x in np.arange(-1.95, 1.0, 0.05) for y in (-1.95, 1.95)] + \
+          [(-1.95, y) for y in np.arange(-1.95, 1.95, 0.05)]
+    for _ in range(5):
+        grid.mark_obstacles(np.array(wall + box))
+    return grid
+
+
 def test_a_doorway_the_inflation_seals_is_planned_through_once_nothing_else_is_left(ekg):
     """A wall at x = 1 with a 0.4 m doorway: inflated by the robot's 0.2 m the doorway is
     shut and the unknown beyond x = 1.9 unreachable, so the robot used to give up; with
@@ -391,15 +404,7 @@ def test_a_doorway_the_inflation_seals_is_planned_through_once_nothing_else_is_l
     def navigator(**over):   # no coverage search: the room itself counts as seen
         nav = _room_navigator(ekg, **{"navigator.scan_at_start": False,
                                       "decision.coverage_radius_m": 0.0, **over})
-        grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 40))
-        xs, ys = np.meshgrid(np.arange(-1.95, 1.95, 0.05), np.arange(-1.95, 1.95, 0.05))
-        grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
-        wall = [(1.05, y) for y in np.arange(-1.95, 1.95, 0.05) if abs(y) > 0.2]
-        box = [(x, y) for x in np.arange(-1.95, 1.0, 0.05) for y in (-1.95, 1.95)] + \
-              [(-1.95, y) for y in np.arange(-1.95, 1.95, 0.05)]
-        for _ in range(5):
-            grid.mark_obstacles(np.array(wall + box))
-        nav.grid = grid
+        nav.grid = _sealed_doorway_grid()
         return nav
 
     nav = navigator()
@@ -415,17 +420,10 @@ def test_a_sealed_doorway_is_tried_before_the_coverage_search(ekg):
     robot, so the search used to tour them before the doorway (dev-10-0: 140 steps of nooks
     before the narrow inflation opened the way to the goal's room; dev-55-0 went to a wrong
     guess instead). The rooms beyond come first now; the corners stay for later."""
-    nav = _room_navigator(ekg, **{"navigator.scan_at_start": False})
-    grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 40))
-    xs, ys = np.meshgrid(np.arange(-1.95, 1.95, 0.05), np.arange(-1.95, 1.95, 0.05))
-    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
-    wall = [(1.05, y) for y in np.arange(-1.95, 1.95, 0.05) if abs(y) > 0.2]
-    box = [(x, y) for x in np.arange(-1.95, 1.0, 0.05) for y in (-1.95, 1.95)] + \
-          [(-1.95, y) for y in np.arange(-1.95, 1.95, 0.05)]
-    for _ in range(5):
-        grid.mark_obstacles(np.array(wall + box))
-    nav.grid = grid
     from dgn_ros.core.decision import cover_unvisited
+
+    nav = _room_navigator(ekg, **{"navigator.scan_at_start": False})
+    nav.grid = _sealed_doorway_grid()
     ctx = nav._context((0.0, 0.0, 0.0))
     assert ctx.can_narrow and cover_unvisited(ctx).kind == "explore"   # corners to cover
     nav.step([], None, None, None, (0.0, 0.0, 0.0))
