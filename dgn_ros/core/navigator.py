@@ -627,8 +627,10 @@ class Navigator:
         no reason to leave: the place test fits a bed split into several nodes worse than a
         bed elsewhere (dev-28-0)."""
         st = self._state
+        # no fit function: no goal depth, the place test off (no goal scan is made), or a
+        # goal image whose layout cannot tell places apart
         if not self.cfg.navigator.look_before_done or self._looked_before_done or \
-                self.cfg.decision.goal_geometry_margin <= 0 or self._goal_fit_function() is None:
+                self._goal_fit_function() is None:
             return False
         self._looked_before_done = True
         self._look_xy = decision.target_xy
