@@ -77,6 +77,9 @@ class PlannedPath:
     inflation_m: float | None = None   # obstacles were inflated by this (None: the default)
 
 
+#: metres a wider or thinner way to the goal must save to be taken (see Navigator._goal_approach)
+GOAL_APPROACH_SAVING_M = 1.0
+
 #: metres a sub-target's path may run beyond ``max_detour_ratio`` times the straight line
 #: (a short hop round a table is no detour)
 DETOUR_SLACK_M = 2.0
@@ -415,12 +418,10 @@ class Navigator:
         """A* from the robot to the decision's target (any free cell within the approach
         radius for an instance); ``None`` when nothing reachable was found.
 
-        The goal gets one more try when no cell within ``success_radius_m`` of it can be
-        reached at the robot's inflation: the same rings within that radius at
-        ``narrow_passage_radius_m``. A knife at the back of a counter lies beyond the
-        inflated counter's edge: the robot said Done from the nearest cell it could plan to,
-        1.27 m away (dev-20-0); at 0.1 m it stopped 0.8 m away. The plan keeps the inflation
-        it was made with, and the check of its path on the way uses the same."""
+        The goal's path is the shortest of a few ways within ``success_radius_m`` of it
+        (:meth:`_goal_approach`), at the robot's inflation or at ``narrow_passage_radius_m``.
+        The plan keeps the inflation it was made with, and the check of its path on the way
+        uses the same."""
         if decision.target_xy is None or decision.kind in ("done", "none"):
             return None
         p = self.cfg.planning
@@ -440,15 +441,8 @@ class Navigator:
         else:
             radii = np.array([max(p.robot_radius_m, res)])
         found, inflation = _first_ring(blocked, start, goal, radii, res), None
-        success = self.cfg.decision.success_radius_m
-        thin = self._thin_inflation_m()
-        if decision.is_goal and (found is None or found[2] > success + 1e-9) \
-                and thin < self._inflation_m():
-            rings = sorted({float(r) for r in radii if r <= success + 1e-9} | {success - res})
-            closer = _first_ring(self._blocked((x, y), thin), start, goal,
-                                 np.array([r for r in rings if r > 0]), res)
-            if closer is not None:
-                found, inflation = closer, thin
+        if decision.is_goal:
+            found, inflation = self._goal_approach(found, blocked, start, goal, (x, y))
         if found is None:
             return None
         path, cost, _ = found
@@ -458,6 +452,47 @@ class Navigator:
                                   p.allow_strafe, max_actions=p.max_actions)
         return PlannedPath(list(path), path_to_poses(xy), actions, float(cost) * res, decision,
                            (float(xy[-1, 0]), float(xy[-1, 1])), inflation)
+
+    def _goal_approach(self, found: tuple[list, float, float] | None, blocked: np.ndarray,
+                       start: tuple[int, int], goal: tuple[int, int],
+                       xy: tuple[float, float]) -> tuple[tuple[list, float, float] | None,
+                                                         float | None]:
+        """The path to the goal: ``(path, cost in cells, ring)`` and its inflation (None:
+        the default), from ``found`` (the first approach ring reached at the robot's
+        inflation) and three more ways within ``success_radius_m``, in this order: the ring
+        a cell inside the success radius at the robot's inflation, then the two rings at
+        ``narrow_passage_radius_m``. A later way is taken when no way before it was found,
+        or when it is ``GOAL_APPROACH_SAVING_M`` shorter than the best of them: each step of
+        the order stands the robot farther from the goal or nearer to furniture (the narrow
+        way first cost dev-16-0, a laptop at a table, bumps and a Done 1.17 m off).
+
+        The first ring alone ignored the length: a remote at a coffee table's edge, 2 m from
+        the robot, was reached through 17.8 m of driving round the table and back to points
+        0.8 m off, while a point 0.9 m off beside the table was 1.4 m away at the narrow
+        inflation (dev-C's dev-107-0: 1.8 m now). With
+        no ring within the success radius at either inflation, ``found`` stands (a wider ring;
+        the robot re-plans on arrival, see :meth:`_reached`). The knife at the back of a
+        counter (dev-20-0) is the narrow way's other reason: beyond the inflated counter's
+        edge the robot said Done 1.27 m away; at 0.1 m it stopped 0.8 m away."""
+        success = self.cfg.decision.success_radius_m
+        res = self.grid.resolution
+        best = found if found is not None and found[2] <= success + 1e-9 else None
+        best_inflation: float | None = None
+        thin = self._thin_inflation_m()
+        thin_grid = self._blocked(xy, thin) if thin < self._inflation_m() else None
+        ways = [(blocked, None, success - res),
+                (thin_grid, thin, self.cfg.planning.approach_radius_m),
+                (thin_grid, thin, success - res)]
+        for grid, inflation, ring in ways:
+            if grid is None or not 0 < ring <= success + 1e-9:
+                continue
+            path, cost = astar(grid, start, goal, goal_radius=ring / res)
+            if path is not None and (best is None or
+                                     (cost - best[1]) * res < -GOAL_APPROACH_SAVING_M):
+                best, best_inflation = (path, cost, ring), inflation
+        if best is None:
+            return found, None
+        return best, best_inflation
 
     # ---- discrete-action agent ------------------------------------------------------------
 

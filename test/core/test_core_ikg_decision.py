@@ -687,11 +687,13 @@ def test_a_path_cut_short_is_planned_again_to_the_same_instance(ekg, keep):
 
 
 def test_the_goal_behind_a_counter_edge_is_approached_at_the_thinner_inflation(ekg):
-    """A cup 0.65 m behind a counter's edge: at the robot's inflation no cell within
-    success_radius_m of it can be planned to (the nearest is 1.35 m off; dev-20-0 said Done
+    """A cup 0.7 m behind a counter's edge: at the robot's inflation no cell within
+    success_radius_m of it can be planned to (the nearest is 1.3 m off; dev-20-0 said Done
     1.27 m from a knife that way); at narrow_passage_radius_m one is. The plan keeps that
     inflation, and its path is not found blocked on the way. Not for a sub-target."""
     from dgn_ros.core.decision import Decision
+
+    cup = (1.85, 0.0)
 
     def plan(is_goal, narrow=0.1):
         nav = Navigator(load_config(overrides={"planning.narrow_passage_radius_m": narrow}),
@@ -704,14 +706,40 @@ def test_the_goal_behind_a_counter_edge_is_approached_at_the_thinner_inflation(e
         for _ in range(5):
             grid.mark_obstacles(edge)
         nav.grid = grid
-        return nav, nav.plan((0.0, 0.0, 0.0), Decision("instance", 0, (1.8, 0.0),
-                                                        is_goal=is_goal))
+        return nav, nav.plan((0.0, 0.0, 0.0), Decision("instance", 0, cup, is_goal=is_goal))
 
     nav, p = plan(True)
-    assert math.hypot(p.goal_xy[0] - 1.8, p.goal_xy[1]) <= 1.0 and p.inflation_m == 0.1
+    assert math.dist(p.goal_xy, cup) <= 1.0 and p.inflation_m == 0.1
     assert not nav._path_blocked(p, (0.0, 0.0))
     for nav, p in (plan(True, narrow=0.2), plan(False)):     # thinner inflation off; sub-target
-        assert math.hypot(p.goal_xy[0] - 1.8, p.goal_xy[1]) > 1.0 and p.inflation_m is None
+        assert math.dist(p.goal_xy, cup) > 1.0 and p.inflation_m is None
+
+
+def test_the_goal_at_a_table_edge_is_approached_from_the_near_side(ekg):
+    """A remote 0.65 m inside a table's east edge, the robot east of the table: within
+    success_radius_m the near side is open only at the thinner inflation; at the robot's
+    the approach ring (0.8 m) is reached round the table's far end, 4.1 m. The near side is
+    taken: a way within the success radius GOAL_APPROACH_SAVING_M shorter wins over the
+    nearer ring (dev-107-0 drove 17.8 m round a coffee table for a remote 1.2 m away)."""
+    from dgn_ros.core.decision import Decision
+
+    nav = Navigator(load_config(), ekg)
+    nav.set_goal(GoalDescription("RemoteControl"))
+    grid = OccupancyGrid(0.1, (-3.0, -2.5), (50, 60))
+    xs, ys = np.meshgrid(np.arange(-2.95, 2.95, 0.05), np.arange(-1.95, 1.95, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    tx, ty = np.meshgrid(np.arange(-1.0, 0.01, 0.05), np.arange(-2.0, 1.21, 0.05))
+    walls = np.array([(x, y) for x in np.arange(-2.95, 2.95, 0.05) for y in (-2.0, 2.0)])
+    for _ in range(5):
+        grid.mark_obstacles(np.stack([tx.ravel(), ty.ravel()], 1))
+        grid.mark_obstacles(walls)
+    nav.grid = grid
+    remote = (-0.65, 0.0)
+    p = nav.plan((0.9, 0.0, 0.0), Decision("instance", 0, remote, is_goal=True))
+    assert p is not None and p.length < 1.5
+    assert math.hypot(p.goal_xy[0] - remote[0], p.goal_xy[1] - remote[1]) <= 1.0
+    assert p.goal_xy[0] > 0.0                                   # the table's near side
+    assert not nav._path_blocked(p, (0.9, 0.0))
 
 
 @pytest.mark.parametrize("retry", [3.0, 0.0])
