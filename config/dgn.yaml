@@ -67,9 +67,9 @@ decision:                         # Sec. III-B
 
 planning:                         # Sec. III-C
   robot_radius_m: 0.2
-  approach_radius_m: 0.8
+  approach_radius_m: 0.8         # plan to a free cell this near an instance (the goal: a way 1 m shorter within success_radius_m wins)
   max_approach_radius_m: 2.0
-  narrow_passage_radius_m: 0.1     # no frontier reachable: inflate by this instead until one is reached (a doorway narrowed shut)
+  narrow_passage_radius_m: 0.1     # no frontier reachable: inflate by this instead until one is reached (a doorway narrowed shut); the goal's approach tries it too
   max_detour_ratio: 3.0             # a sub-target (not the goal) farther to drive than this x the line + 2 m: given up; 0: off
   unknown_is_blocked: false
   move_step_m: 0.25

@@ -213,13 +213,16 @@ class PlanningConfig:
 
     robot_radius_m: float = field(default=0.2, metadata=value_range(0.0, 5.0))
     #: Plan to any free cell within this distance of an instance (objects are obstacles).
+    #: For the goal a way to a cell a grid cell inside decision.success_radius_m, or at
+    #: narrow_passage_radius_m, is taken instead when it is 1 m shorter (Navigator.plan).
     approach_radius_m: float = field(default=0.8, metadata=value_range(0.0, lo_open=True))
     #: When nothing is free within the approach radius, widen it up to this.
     max_approach_radius_m: float = field(default=2.0, metadata=value_range(0.0, lo_open=True))
     #: Once no frontier is reachable (before the coverage search and the best guess),
     #: obstacles are inflated by this instead of robot_radius_m until the next exploration
     #: target is reached: the map's noise, or furniture beside a doorway, can narrow it shut
-    #: and seal the rest of the house off (>= robot_radius_m: off).
+    #: and seal the rest of the house off (>= robot_radius_m: off). The goal's approach
+    #: tries it too (an object at the back of a counter, beside a table).
     narrow_passage_radius_m: float = field(default=0.1, metadata=value_range(0.0, 5.0))
     #: A sub-target that is not the goal (a frontier, an object of another category) whose
     #: path is longer than this times the straight line (plus 2 m) is given up like an

@@ -31,6 +31,10 @@ with, and the goal often stands beside it.
 A doorway closed on the map at the robot's inflation (furniture beside it, the map's noise) is
 planned through at ``planning.narrow_passage_radius_m`` once no frontier is reachable, before
 the coverage search of the rooms already seen, until the next exploration target is reached.
+
+The goal is approached by the shortest of a few ways (:meth:`Navigator._goal_approach`): the
+first approach ring reached, or a ring within the success radius, at the robot's inflation or
+the narrow one, when that is ``GOAL_APPROACH_SAVING_M`` shorter.
 """
 
 from __future__ import annotations
