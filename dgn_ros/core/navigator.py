@@ -473,11 +473,11 @@ class Navigator:
         The first ring alone ignored the length: a remote at a coffee table's edge, 2 m from
         the robot, was reached through 17.8 m of driving round the table and back to points
         0.8 m off, while a point 0.9 m off beside the table was 1.4 m away at the narrow
-        inflation (dev-C's dev-107-0: 1.8 m now). With
-        no ring within the success radius at either inflation, ``found`` stands (a wider ring;
-        the robot re-plans on arrival, see :meth:`_reached`). The knife at the back of a
-        counter (dev-20-0) is the narrow way's other reason: beyond the inflated counter's
-        edge the robot said Done 1.27 m away; at 0.1 m it stopped 0.8 m away."""
+        inflation (dev-C's dev-107-0: 1.8 m now). With no ring within the success radius at
+        either inflation, ``found`` stands (a wider ring; the robot re-plans on arrival, see
+        :meth:`_reached`). The knife at the back of a counter (dev-20-0) is the narrow way's
+        other reason: beyond the inflated counter's edge the robot said Done 1.27 m away; at
+        0.1 m it stopped 0.8 m away."""
         success = self.cfg.decision.success_radius_m
         res = self.grid.resolution
         best = found if found is not None and found[2] <= success + 1e-9 else None

@@ -720,7 +720,7 @@ def test_the_goal_at_a_table_edge_is_approached_from_the_near_side(ekg):
     success_radius_m the near side is open only at the thinner inflation; at the robot's
     the approach ring (0.8 m) is reached round the table's far end, 4.1 m. The near side is
     taken: a way within the success radius GOAL_APPROACH_SAVING_M shorter wins over the
-    nearer ring (dev-107-0 drove 17.8 m round a coffee table for a remote 1.2 m away)."""
+    nearer ring (dev-107-0 drove 17.8 m round a coffee table for a remote 2 m away)."""
     from dgn_ros.core.decision import Decision
 
     nav = Navigator(load_config(), ekg)
@@ -737,7 +737,7 @@ def test_the_goal_at_a_table_edge_is_approached_from_the_near_side(ekg):
     remote = (-0.65, 0.0)
     p = nav.plan((0.9, 0.0, 0.0), Decision("instance", 0, remote, is_goal=True))
     assert p is not None and p.length < 1.5
-    assert math.hypot(p.goal_xy[0] - remote[0], p.goal_xy[1] - remote[1]) <= 1.0
+    assert math.dist(p.goal_xy, remote) <= 1.0
     assert p.goal_xy[0] > 0.0                                   # the table's near side
     assert not nav._path_blocked(p, (0.9, 0.0))
 
