@@ -490,10 +490,10 @@ class Navigator:
         for grid, inflation, ring in ways:
             if grid is None or not 0 < ring <= success + 1e-9:
                 continue
-            path, cost = astar(grid, start, goal, goal_radius=ring / res)
-            if path is not None and (best is None or
-                                     (cost - best[1]) * res < -GOAL_APPROACH_SAVING_M):
-                best, best_inflation = (path, cost, ring), inflation
+            way = _first_ring(grid, start, goal, np.array([ring]), res)
+            if way is not None and (best is None or
+                                    (way[1] - best[1]) * res < -GOAL_APPROACH_SAVING_M):
+                best, best_inflation = way, inflation
         if best is None:
             return found, None
         return best, best_inflation
