@@ -45,6 +45,7 @@ decision:                         # Sec. III-B
   rule: priority                  # priority (Eq. 5) | fallback (authors' chain)
   tau: 0.1
   goal_term_weight: 3.0           # weight of g_target in Eq. 5: unconfirmed goal-category instances first
+  rejected_goal_radius_m: 1.5     # correlated objects this near a goal-category instance gone to and not confirmed: no Eq. 5 candidates; 0: off
   distance_preference: farther    # g_dis of Eq. 5: farther (the paper) | nearer
   success_radius_m: 1.0
   goal_min_match_degree: 0.2

@@ -131,6 +131,11 @@ class DecisionConfig:
     #: confirmed yet, and the robot came back to it later (dev SR 77.1 at 1, 78.8 at 3); at 3
     #: the goal-category instances are looked at first.
     goal_term_weight: float = field(default=3.0, metadata=value_range(0.0))
+    #: A correlated instance (not of the goal's category) within this distance of a
+    #: goal-category instance the robot went to and did not confirm is not an Eq. 5
+    #: candidate: its correlation with the goal category comes from standing beside that
+    #: instance (the chairs round a dining table that is not the goal one). 0: off.
+    rejected_goal_radius_m: float = field(default=1.5, metadata=value_range(0.0))
     #: g_dis of Eq. 5: "farther" (the paper: d_i / max d, "encouraging exploration of
     #: farther areas") or "nearer" (1 - d_i / max d). Nearer saved no metres on dev (SPL 42.8
     #: either way, SR 78.0 against 78.8), so the paper's term stays.

@@ -5,7 +5,9 @@ Two rules behind one :class:`DecisionRule` protocol so the evaluation can compar
 * :class:`PriorityRule` (default) - the paper's Eq. 5 over the candidates
   ``{v_i | P(c_i | c_target) > tau}`` (unvisited), plus every unvisited instance of the goal
   category (g_target > 0; without it Eq. 5's g_target could never apply when the goal's own
-  category falls under tau). The terms:
+  category falls under tau), less the instances within ``rejected_goal_radius_m`` of a
+  goal-category instance the robot went to and did not confirm (their correlation is
+  explained by it). The terms:
 
   - ``g_target`` in [0, 1]: 0 for another category; for the goal category ``(1 + m) / 2`` where
     m is the keypoint match degree with the goal image (m = 0 when either has no keypoints);
@@ -514,6 +516,36 @@ def priority(gt: np.ndarray, gf: np.ndarray, gd: np.ndarray, prob: np.ndarray) -
     return np.asarray(gt) + np.asarray(gf) + np.asarray(gd) + np.asarray(prob)
 
 
+def _explained_by_rejected_goal(ctx: DecisionContext, matches: dict[int, tuple[float, bool]]
+                                ) -> set[int]:
+    """The instances of other categories within ``rejected_goal_radius_m`` of a goal-category
+    node the robot went to (visited) and that is not confirmed.
+
+    P(c_i | c_target) of Eq. 5 says that c_i stands near the goal's category; the EKG counts
+    neighbours within ``ekg.neighbour_radius_m`` (1.5 m). Beside a goal-category instance the
+    robot has looked at closely and rejected, that nearness is explained by the rejected one:
+    going to each chair round a dining table that is not the goal's shows nothing new (dev-C's
+    dev-79-0 toured the chairs of the wrong dining table for 260 steps)."""
+    radius = ctx.cfg.rejected_goal_radius_m
+    if radius <= 0:
+        return set()
+    ikg = ctx.ikg
+    rejected = [ikg.node(n)["position"] for n in ikg.nodes_of(ctx.goal.category)
+                if ikg.node(n)["visited"] and not matches.get(n, (0.0, False))[1]]
+    if not rejected:
+        return set()
+    at = np.array([[float(p[0]), float(p[1])] for p in rejected])
+    out = set()
+    for nid in ikg.node_ids:
+        data = ikg.node(nid)
+        if data["category"] == ctx.goal.category:
+            continue
+        p = data["position"]
+        if np.hypot(at[:, 0] - float(p[0]), at[:, 1] - float(p[1])).min() <= radius:
+            out.add(nid)
+    return out
+
+
 class PriorityRule:
     """Eq. 5 (the paper's rule, the default)."""
 
@@ -531,9 +563,10 @@ class PriorityRule:
         sigma_all = np.array([ikg.node(n)["sigma"] for n in ids], dtype=np.float64)
         fre_all = g_fre(sigma_all)
         cand, probs, degs, fres = [], [], [], []
+        explained = _explained_by_rejected_goal(ctx, matches)
         for k, nid in enumerate(ids):
             data = ikg.node(nid)
-            if data["visited"] or nid in ctx.excluded:
+            if data["visited"] or nid in ctx.excluded or nid in explained:
                 continue
             p = ctx.prior(data["category"])
             if p > ctx.cfg.tau or nid in matches:

@@ -196,6 +196,31 @@ def test_eq5_weights_goal_candidates_and_distance_preference(shipped_ekg):
         load_config(overrides={"decision.distance_preference": "sideways"})
 
 
+@pytest.mark.parametrize("radius", [1.5, 0.0])
+def test_chairs_at_a_rejected_goal_table_are_not_candidates(shipped_ekg, radius):
+    """The goal is a dining table. One was gone to and not confirmed (its appearance differs
+    from the goal's); the chair beside it is explained by it, so the farther-preferring Eq. 5
+    takes the chair standing alone instead of touring the rejected table's (off at 0)."""
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    ikg.add_observations([ob("DiningTable", (4, 0, 0.4)), ob("Chair", (4.8, 0, 0.4)),
+                          ob("Chair", (2, 2, 0.4))])
+    table, beside, alone = 0, 1, 2
+    ikg.node(table)["appearance"] = np.array([1.0, 0.0], np.float32)
+    goal = GoalDescription("DiningTable", appearance=np.array([0.0, 1.0], np.float32))
+    prior = lambda c: shipped_ekg.prob(c, "DiningTable")
+    assert prior("Chair") > DecisionConfig().tau
+    ctx = lambda: _ctx(ikg, goal, prior, rejected_goal_radius_m=radius)
+    first = PriorityRule().decide(ctx())
+    assert first.node_id == table and not first.is_goal   # looked at closer first
+    ikg.mark_visited(table)
+    d = PriorityRule().decide(ctx())
+    assert d.kind == "instance" and d.node_id == (alone if radius > 0 else beside)
+    ikg.mark_visited(d.node_id)
+    if radius > 0:   # with nothing else left the best guess, never the explained chair
+        last = PriorityRule().decide(ctx())
+        assert last.node_id == table and last.is_goal and "best unconfirmed" in last.reason
+
+
 def test_goal_match_needs_keypoints_and_gives_done(shipped_ekg):
     rng = np.random.default_rng(5)
     goal_desc = rng.normal(size=(40, 16)).astype(np.float32)
