@@ -77,6 +77,14 @@ def _jobs(args, config) -> tuple[list[HouseJob], dict]:
     agents = list(config.evaluation.agents)
     if args.episodes_file:
         header, episodes = load_episodes(args.episodes_file)
+        drawn_in = sorted({ep.house_file for ep in episodes} - {""})
+        if drawn_in and drawn_in != [Path(args.houses).name]:
+            # the episodes name their houses by index: run in another file's houses they
+            # would set goals at whatever stands there (a silent, meaningless result)
+            raise SimConfigError(
+                f"--episodes-file: {args.episodes_file} holds episodes drawn in "
+                f"{', '.join(drawn_in)}, but --houses is {args.houses}; pass the houses "
+                f"file they were drawn in")
         if args.episodes is not None:  # the first N of the file (same episodes, fewer)
             episodes = episodes[:args.episodes]
         by_house: dict[int, list] = {}

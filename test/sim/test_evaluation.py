@@ -60,7 +60,7 @@ def test_ground_truth_and_noisy_perception():
         assert fps and all(d.score < 1 for d in fps)
 
 
-def test_cli_writes_table_pictures_and_counts_bad_house(tmp_path):
+def test_cli_writes_table_pictures_and_counts_bad_house(tmp_path, capsys):
     src = data_dir() / "houses" / "single-room.jsonl.gz"
     with gzip.open(src, "rt") as f:
         lines = [next(f) for _ in range(2)]
@@ -93,6 +93,14 @@ def test_cli_writes_table_pictures_and_counts_bad_house(tmp_path):
     a = json.loads((out / "summary.json").read_text())["summaries"]
     b = json.loads((out2 / "summary.json").read_text())["summaries"]
     assert [s for s in a if s["agent"] == "random"][0]["spl"] == b[0]["spl"]
+    # ... and in other houses they are refused, not run at whatever stands there
+    other = tmp_path / "other.jsonl.gz"
+    other.write_bytes(houses.read_bytes())
+    code = eval_cli.main(["--houses", str(other), "--config", str(cfg), "--agents", "random",
+                          "--episodes-file", str(out / "episodes.json"), "--out",
+                          str(tmp_path / "out3"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "drawn in h.jsonl.gz" in err and "other.jsonl.gz" in err
 
 
 def test_cli_rejects_unknown_agent(tmp_path, capsys):
