@@ -1,9 +1,7 @@
 import gzip
 import json
-import math
 
 import cv2
-import numpy as np
 import pytest
 
 from dgn_ros.paths import data_dir
