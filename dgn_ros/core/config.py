@@ -234,6 +234,12 @@ class PlanningConfig:
     #: unreachable one: the walls A* could not see yet make it a tour of the house (0: off;
     #: below 1 most sub-targets would be given up).
     max_detour_ratio: float = field(default=3.0, metadata=value_range(0.0))
+    #: The cells the robot's centre has driven through are never blocked by the inflation
+    #: (occupied cells stay blocked): the robot stood there, so it fits. Obstacle cells mapped
+    #: later beside a passage inflated it shut behind the robot: a path back through it was
+    #: cut short as blocked, the frontiers beyond it were dropped as unreachable, and the
+    #: robot turned to other targets (False: the inflation alone, as before).
+    clear_travelled_path: bool = True
     #: Treat never-observed cells as blocked (pessimistic) instead of free (optimistic).
     unknown_is_blocked: bool = False
     move_step_m: float = field(default=0.25, metadata=value_range(0.01, 5.0))

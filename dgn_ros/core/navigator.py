@@ -31,6 +31,8 @@ with, and the goal often stands beside it.
 A doorway closed on the map at the robot's inflation (furniture beside it, the map's noise) is
 planned through at ``planning.narrow_passage_radius_m`` once no frontier is reachable, before
 the coverage search of the rooms already seen, until the next exploration target is reached.
+A passage the robot has driven through is never closed by the inflation
+(``planning.clear_travelled_path``): its occupied cells alone block it.
 
 The goal is approached by the shortest of a few ways (:meth:`Navigator._goal_approach`): the
 first approach ring reached, or a ring within the success radius, at the robot's inflation or
@@ -377,14 +379,16 @@ class Navigator:
         so the inflation around it is over-conservative. Without this, a robot that ends up
         within a radius of an obstacle (a bump, a tight doorway, 0.1 m discretisation) sits
         in a pocket of blocked cells from which A* finds no path, every target is declared
-        unreachable and the episode ends in a premature Done.
+        unreachable and the episode ends in a premature Done. With
+        ``planning.clear_travelled_path`` the same holds along the robot's whole path so far
+        (:meth:`_travelled_cells`): where it drove, it fits.
         """
         assert self.grid is not None
         # one step asks for this up to four times (path check, frontier reachability, A*):
         # the map has not changed in between unless its version moved
         radius = self._inflation_m() if inflation_m is None else inflation_m
         key = (self.grid.version, radius, None if around_xy is None else
-               (float(around_xy[0]), float(around_xy[1])))
+               (float(around_xy[0]), float(around_xy[1])), len(self.travelled_xy))
         cached = self._blocked_cache
         if cached is not None and cached[0] is self.grid and cached[1] == key:
             return cached[2]
@@ -416,7 +420,21 @@ class Navigator:
                 near = np.hypot(rr - r, cc - c) * res <= radius + res
                 occ = self.grid.occupied()[r0:r1, c0:c1]
                 blocked[r0:r1, c0:c1] &= ~(near & ~occ)
+        if p.clear_travelled_path and self.travelled_xy:
+            blocked &= ~(self._travelled_cells() & ~self.grid.occupied())
         return blocked
+
+    def _travelled_cells(self) -> np.ndarray:
+        """The cells on the polyline through the robot's travelled positions, 4-connected
+        (A* steps diagonally only between two free orthogonal cells)."""
+        import cv2
+
+        assert self.grid is not None
+        rc = self.grid.world_to_cells(np.array(self.travelled_xy, dtype=np.float64))
+        mask = np.zeros(self.grid.shape, dtype=np.uint8)
+        cv2.polylines(mask, [rc[:, ::-1].astype(np.int32).reshape(-1, 1, 2)], False, 1,
+                      thickness=1, lineType=4)
+        return mask.astype(bool)
 
     def plan(self, robot_pose: Sequence[float], decision: Decision) -> PlannedPath | None:
         """A* from the robot to the decision's target (any free cell within the approach
@@ -671,6 +689,9 @@ class Navigator:
         if not self.cfg.navigator.look_before_done or self._looked_before_done or \
                 self._goal_fit_function() is None:
             return False
+        if self.max_steps is not None and \
+                self.max_steps - self._state.steps <= self._full_circle_turns():
+            return False   # no step would be left for the Done (dev-C's dev-87-0)
         self._looked_before_done = True
         self._look_xy = decision.target_xy
         st.scan_turns, st.scan_action, st.scan_past_goal = \

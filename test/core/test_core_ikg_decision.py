@@ -409,6 +409,36 @@ def test_cover_unvisited_picks_the_nearest_place_not_yet_passed():
     assert decide([(0.5, 1.0)], radius=0.0).kind == "none"              # off
 
 
+def test_the_travelled_path_is_never_blocked_by_the_inflation(ekg):
+    """planning.clear_travelled_path: a 0.4 m gap in a wall is shut at the robot's
+    0.2 m inflation; once the robot has driven through it, its centre line is open again
+    (an occupied cell on the path stays blocked), and the room beyond stays reachable from
+    wherever the robot stands."""
+    def blocked(clear):
+        nav = _room_navigator(ekg, **{"navigator.scan_at_start": False,
+                                      "planning.clear_travelled_path": clear})
+        grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 40))
+        xs, ys = np.meshgrid(np.arange(-1.95, 2.0, 0.1), np.arange(-1.95, 2.0, 0.1))
+        grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+        wall = np.array([(0.05, y) for y in np.arange(-1.95, 2.0, 0.1) if abs(y) > 0.2]
+                        + [(-1.05, 1.05)])    # and one obstacle on the path's second leg
+        for _ in range(5):
+            grid.mark_obstacles(wall)
+        nav.grid = grid
+        nav.travelled_xy = [(-1.5, 0.0), (1.5, 0.0), (1.5, 1.05), (-1.5, 1.05)]
+        return nav, nav._blocked((1.5, -1.5))
+
+    nav, b = blocked(True)
+    gap, occ = nav.grid.world_to_cell(0.05, 0.0), nav.grid.world_to_cell(-1.05, 1.05)
+    beside = nav.grid.world_to_cell(-0.95, 1.05)       # inflated by the obstacle, on the path
+    assert not b[gap] and b[occ] and not b[beside]
+    reach = nav._context((1.5, -1.5, 0.0)).reachable()
+    assert reach[nav.grid.world_to_cell(-1.5, -1.5)]   # beyond the gap
+    nav, b = blocked(False)
+    assert b[gap] and b[beside]
+    assert not nav._context((1.5, -1.5, 0.0)).reachable()[nav.grid.world_to_cell(-1.5, -1.5)]
+
+
 def _sealed_doorway_grid() -> OccupancyGrid:
     """A mapped 3 x 4 m room, its east wall at x = 1 with a 0.4 m doorway (unknown beyond)."""
     grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 40))
@@ -468,6 +498,21 @@ def test_after_the_look_before_done_only_a_copy_nearby_is_gone_to(ekg):
         nav.decide = lambda pose, t=target: Decision("instance", 7, t, is_goal=True)
         assert (nav.step([], None, None, None, (0.0, 0.0, 0.0)) == "Done") is done
         assert nav._look_xy is None                 # only the decision after the look
+
+
+def test_no_look_before_done_without_the_steps_for_it(ekg, monkeypatch):
+    """The look before Done is four quarter turns and then the Done: with four steps or
+    fewer left it would spend the budget and never say Done (dev-87-0 stood 0.8 m from the
+    apple when its last four steps turned it round)."""
+    from dgn_ros.core.decision import Decision
+
+    for left, first in ((5, "RotateLeft"), (4, "Done")):
+        nav = _room_navigator(ekg, **{"navigator.scan_at_start": False})
+        nav.set_goal(GoalDescription("Pillow"), max_steps=500)
+        nav._state.steps = 500 - left
+        monkeypatch.setattr(nav, "_goal_fit_function", lambda: (lambda nid: 0.0))
+        nav.decide = lambda pose: Decision("done", 7, (0.5, 0.0), is_goal=True)
+        assert nav.step([], None, None, None, (0.0, 0.0, 0.0)) == first
 
 
 def test_a_correlated_object_behind_a_long_wall_is_not_toured_to(ekg):
