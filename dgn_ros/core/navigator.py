@@ -110,6 +110,13 @@ class _StepState:
 #: for: copies round one table (dev-B's stood 1.1 to 3.2 m from the goal chair).
 _LOOK_BEFORE_DONE_RADIUS_M = 3.5
 
+#: A robot that stopped beyond success_radius_m of the goal at the end of its approach path
+#: approaches once more when the path from there is at most this many moves: the moves end
+#: up to half a step off the planned cell. A longer one is a way round a large goal that the
+#: robot may well stand within 1 m of already (dev-C's dev-57-0, a bed: 1.18 m from its
+#: node, 0.42 m from its side; the way round cost 1.5 m).
+REAPPROACH_MAX_STEPS = 2
+
 
 def _first_ring(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
                 radii: np.ndarray, res: float) -> tuple[list, float, float] | None:
@@ -154,6 +161,9 @@ class Navigator:
         self._state = _StepState()
         self._goal_approach_xy: tuple[float, float] | None = None
         self._goal_approach_node: int | None = None   # the goal node that approach was for
+        #: the goal node approached once more because the robot stopped beyond
+        #: success_radius_m of it (see _reached)
+        self._goal_reapproached: int | None = None
         self._step_xy: tuple[float, float] | None = None   # where the last step was decided
         self._narrow = False   # planning with narrow_passage_radius_m (see _step)
         self._looked_before_done = False   # the look-around before Done was made (this goal)
@@ -199,6 +209,7 @@ class Navigator:
         self._state = _StepState()
         self._goal_approach_xy = None
         self._goal_approach_node = None
+        self._goal_reapproached = None
         self._narrow = False
         self._looked_before_done = False
         self._look_xy = None
@@ -739,7 +750,11 @@ class Navigator:
         on a wider ring (``max_approach_radius_m``) because the nearer rings were blocked in the
         map *at planning time* is not enough: the map has grown on the way, so the navigator
         re-plans once before saying Done (it used to say Done up to 2 m from small goals).
-        The permission holds only where it was given (:meth:`_at_goal_approach`).
+        So does a robot that reached the approach point's plan but stands beyond
+        ``success_radius_m`` of the goal node, when the path from there is short
+        (``REAPPROACH_MAX_STEPS``): the moves of ``move_step_m`` end up to half a step off the
+        planned cell. The permission holds only where it was given
+        (:meth:`_at_goal_approach`).
         """
         dec = plan.decision
         if dec.kind == "explore":
@@ -755,8 +770,19 @@ class Navigator:
         if dec.kind == "instance" and dec.node_id is not None and dec.node_id in self.ikg.graph:
             if dec.is_goal:
                 pos = self.ikg.node(dec.node_id)["position"]
+                success = self.cfg.decision.success_radius_m
                 near = math.hypot(plan.goal_xy[0] - float(pos[0]), plan.goal_xy[1] - float(pos[1])
-                                  ) <= self.cfg.decision.success_radius_m
+                                  ) <= success
+                if near and not closest and self._goal_reapproached != dec.node_id and \
+                        math.hypot(pose[0] - float(pos[0]), pose[1] - float(pos[1])) > success:
+                    # the moves of move_step_m ended off the planned cell, beyond the radius
+                    # (dev-C's dev-119-0: Done 1.06 m from the chair's node, 1.006 m from the
+                    # chair): one more approach from where the robot stands, when it is short
+                    self._goal_reapproached = dec.node_id
+                    again = self.plan(pose, dataclasses.replace(
+                        dec, target_xy=(float(pos[0]), float(pos[1]))))
+                    near = again is None or not again.actions or \
+                        again.length > REAPPROACH_MAX_STEPS * self.cfg.planning.move_step_m + 1e-9
                 if near or closest:
                     self._goal_approach_xy = (pose[0], pose[1])
                     self._goal_approach_node = dec.node_id

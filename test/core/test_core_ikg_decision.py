@@ -12,6 +12,7 @@ from dgn_ros.core.decision import (DecisionContext, FallbackChainRule, GoalDescr
 from dgn_ros.core.features import external_features
 from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph, ObservationError
 from dgn_ros.core.matching import MutualNearestNeighbourMatcher, match_degree
+from dgn_ros.core import navigator as navigator_module
 from dgn_ros.core.navigator import Navigator
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.occupancy import OccupancyGrid
@@ -1025,3 +1026,37 @@ def test_the_navigator_gives_the_frontier_gain_its_camera_and_headings(ekg):
     off = _room_navigator(ekg, **{"decision.frontier_gain_weight_m": 0.0})
     off.grid, off._hfov = nav.grid, nav._hfov
     assert off._context((-1.0, 0.0, 0.0)).unknown_in_view is None     # weight 0: not computed
+
+
+@pytest.mark.parametrize("max_steps", [2, 0])
+def test_a_robot_that_stops_short_of_the_goal_approaches_it_once_more(ekg, monkeypatch,
+                                                                       max_steps):
+    """The robot's moves come up 15 % short (a real base does not drive its commanded
+    0.25 m): at the end of the pillow's approach path it stands beyond the success radius,
+    though the planned cell was within it. It must approach once more, not say Done there
+    (in the simulator the moves of 0.25 m end off the planned 0.1 m cell: dev-C's dev-119-0
+    said Done 1.06 m from the chair's node). Only a short way is taken: with
+    ``REAPPROACH_MAX_STEPS`` 0 the robot says Done where it stands (a way round a large goal
+    it may already be within 1 m of)."""
+    monkeypatch.setattr(navigator_module, "REAPPROACH_MAX_STEPS", max_steps)
+    pillow, same = (3.0, 0.0, 0.4), np.array([1.0, 0.0, 0.0, 0.0], np.float32)
+    nav = Navigator(load_config(overrides={"navigator.scan_at_start": False}), ekg)
+    nav.set_goal(GoalDescription("Pillow", appearance=same))
+    nav.observe([], robot_pose_xyyaw=(0.0, 0.0, 0.0))
+    pose, stood_beyond, done_at = (0.0, 0.0, 0.0), False, None
+    for t in range(40):
+        _sense(nav.grid, pose, 8.0)
+        a = nav.step([InstanceObservation("Pillow", 0.9, (0, 0, 1, 1), np.array(pillow),
+                                          appearance=50 * same)],
+                     None, None, None, pose, stamp=float(t))
+        if a == "Done":
+            done_at = math.hypot(pose[0] - pillow[0], pose[1] - pillow[1])
+            break
+        pose = apply_action(pose, a, move_step=0.85 * 0.25)
+        plan = nav._state.plan
+        if plan is not None and plan.decision.is_goal and not nav._state.queue and \
+                math.hypot(plan.goal_xy[0] - pillow[0], plan.goal_xy[1] - pillow[1]) <= 1.0:
+            # the last move of a path to a cell within the radius
+            stood_beyond |= math.hypot(pose[0] - pillow[0], pose[1] - pillow[1]) > 1.0
+    assert stood_beyond and done_at is not None
+    assert (done_at <= 1.0) == (max_steps > 0)
