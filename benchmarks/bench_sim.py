@@ -4,6 +4,8 @@
 
 - sim step = one discrete action + one full render (RGB + depth + instance ids), median / p95
   over a random walk in a few dev houses; baseline: one plain RGB render pass (MuJoCo alone).
+- depth + instance ids from the one pass the simulator uses (``depth_and_segmentation``)
+  against ``mujoco.Renderer``'s depth and segmentation modes, two passes, at the same poses.
 - episodes per minute of the harness for the blind oracle, and for a random walk that renders
   every step (what a perceiving agent pays), single process.
 """
@@ -20,7 +22,7 @@ from dgn_ros.sim.agents import RandomWalkAgent
 from dgn_ros.sim.config import config_from_dict
 from dgn_ros.sim.evaluation import HouseJob, run_house
 from dgn_ros.sim.house import AssetIndex, HouseError, load_houses
-from dgn_ros.sim.simulator import ACTIONS, HouseSimulator
+from dgn_ros.sim.simulator import ACTIONS, HouseSimulator, depth_and_segmentation
 
 
 class SeeingRandomAgent(RandomWalkAgent):
@@ -40,7 +42,7 @@ def main(argv=None) -> None:
     assets = AssetIndex.load()
     houses = [h for _, h in load_houses(args.houses, assets, indices=set(range(args.n_houses)))
               if not isinstance(h, HouseError)]
-    step_ms, base_ms, build_s = [], [], []
+    step_ms, base_ms, build_s, one_ms, two_ms = [], [], [], [], []
     rng = np.random.default_rng(0)
     for house in houses:
         t = time.perf_counter()
@@ -58,6 +60,13 @@ def main(argv=None) -> None:
             sim.step(ACTIONS[int(rng.integers(5))])
             sim.render()
             step_ms.append((time.perf_counter() - t) * 1e3)
+            renderer.update_scene(sim.data, camera=sim.scene.camera_id, scene_option=sim._option)
+            t = time.perf_counter()
+            depth_and_segmentation(renderer)
+            one_ms.append((time.perf_counter() - t) * 1e3)
+            t = time.perf_counter()
+            sim._depth_and_segmentation_apart(renderer)
+            two_ms.append((time.perf_counter() - t) * 1e3)
         sim.close()
     s, b = np.array(step_ms), np.array(base_ms)
     print(f"houses {len(houses)}, {args.width}x{args.height}, {len(s)} steps")
@@ -67,6 +76,9 @@ def main(argv=None) -> None:
     print(f"baseline rgb-only render:          median {np.median(b):.2f} ms, "
           f"p95 {np.percentile(b, 95):.2f} ms")
     print(f"ratio step / baseline (median): {np.median(s) / np.median(b):.2f}")
+    one, two = np.array(one_ms), np.array(two_ms)
+    print(f"depth + ids, one pass:  median {np.median(one):.2f} ms; mujoco.Renderer's two "
+          f"modes: median {np.median(two):.2f} ms; ratio {np.median(one) / np.median(two):.2f}")
 
     from dgn_ros.sim import agents
 

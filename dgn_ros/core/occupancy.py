@@ -230,7 +230,11 @@ class OccupancyGrid:
         self.version += 1
 
     def _flat(self, cells: np.ndarray) -> np.ndarray:
-        return np.unique(cells[:, 0] * self.shape[1] + cells[:, 1])
+        """Sorted unique flat indices of cells inside the map (``np.unique``'s result, from
+        a mask of the map: a frame's thousands of depth points sorted cost 2 ms a step)."""
+        seen = np.zeros(self.shape[0] * self.shape[1], dtype=bool)
+        seen[cells[:, 0] * self.shape[1] + cells[:, 1]] = True
+        return np.flatnonzero(seen)
 
     def mark_obstacles(self, xy: np.ndarray) -> None:
         """Record obstacle hits at map points ``(n, 2)`` (e.g. known furniture in a test)."""
@@ -316,7 +320,7 @@ class OccupancyGrid:
         is_obs = obstacle[use]
         hit = self._flat(cells[is_obs]) if np.any(is_obs) else np.zeros(0, np.int64)
         floor_flat = self._flat(cells[~is_obs]) if np.any(~is_obs) else np.zeros(0, np.int64)
-        ends = np.unique(cells, axis=0)
+        ends = np.stack(np.divmod(self._flat(cells), self.shape[1]), axis=1)
         cam_cell = self.world_to_cell(cam[0], cam[1])
         carved = self.carve_cells(cam_cell, ends)
         self._apply(hit, np.union1d(carved, floor_flat))

@@ -19,6 +19,25 @@ def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     return (np.count_nonzero(inside, axis=1) % 2) == 1
 
 
+def polygon_edges(polygon: np.ndarray) -> tuple[tuple[float, float, float, float], ...]:
+    """The (x0, y0, x1, y1) edges of an (M, 2) polygon as floats, for
+    :func:`point_in_edges`."""
+    pts = np.asarray(polygon, np.float64).reshape(-1, 2).tolist()
+    return tuple((x0, y0, x1, y1) for (x0, y0), (x1, y1) in zip(pts, pts[1:] + pts[:1]))
+
+
+def point_in_edges(x: float, y: float, edges: tuple[tuple[float, float, float, float], ...]
+                   ) -> bool:
+    """:func:`points_in_polygon` for one point, in plain floats: the simulator tests a few
+    points per move, where numpy's overhead per call was most of a step's collision check.
+    The same arithmetic, so the same answer."""
+    inside = False
+    for x0, y0, x1, y1 in edges:
+        if (y0 > y) != (y1 > y) and x < x0 + (y - y0) * (x1 - x0) / (y1 - y0):
+            inside = not inside
+    return inside
+
+
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Convex hull of (N, 2) points, counter-clockwise, as (K, 2) float64."""
     hull = cv2.convexHull(np.asarray(points, np.float32).reshape(-1, 1, 2), clockwise=False)

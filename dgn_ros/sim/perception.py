@@ -31,6 +31,9 @@ class Detection:
     bbox: tuple[float, float, float, float]  # x_min, y_min, x_max, y_max (pixels)
     score: float = 1.0
     instance_hint: int = -1  # ground-truth instance id; -1 for a false positive
+    #: the mask's pixels as ascending flat indices (row-major, ``np.flatnonzero(mask)``),
+    #: when the detector has them: saves a scan of the whole image per use
+    pixel_index: np.ndarray | None = None
 
     @property
     def pixels(self) -> int:
@@ -43,6 +46,13 @@ class Detection:
 def _bbox(mask: np.ndarray) -> tuple[float, float, float, float]:
     ys, xs = np.nonzero(mask)
     return float(xs.min()), float(ys.min()), float(xs.max()), float(ys.max())
+
+
+def _bbox_of_pixels(index: np.ndarray, width: int) -> tuple[float, float, float, float]:
+    """:func:`_bbox` from ascending flat pixel indices (rows first, so the rows' bounds are
+    the first and last index's)."""
+    xs = index % width
+    return float(xs.min()), float(index[0] // width), float(xs.max()), float(index[-1] // width)
 
 
 class GroundTruthPerception:
@@ -60,18 +70,26 @@ class GroundTruthPerception:
         valid = ids >= 0
         if not valid.any():
             return []
-        present, counts = np.unique(ids[valid], return_counts=True)
+        # one stable sort of the image: each instance's pixels in row-major order, as
+        # np.nonzero of its mask gives them (a scan of the image per instance cost 2 ms a frame)
+        flat = ids.reshape(-1)
+        order = np.argsort(flat, kind="stable")
+        sorted_ids = flat[order]
+        starts = np.flatnonzero(np.diff(sorted_ids, prepend=sorted_ids[0] - 1))
+        present, counts = sorted_ids[starts], np.diff(starts, append=sorted_ids.size)
+        depth_flat = frame.depth_m.reshape(-1)
         out = []
-        for inst_id, count in zip(present.tolist(), counts.tolist()):
-            if count < self.config.min_pixels or inst_id not in self.instances:
+        for inst_id, start, count in zip(present.tolist(), starts.tolist(), counts.tolist()):
+            if inst_id < 0 or count < self.config.min_pixels or inst_id not in self.instances:
                 continue
-            mask = ids == inst_id
-            depth = frame.depth_m[mask]
+            index = order[start:start + count]
+            depth = depth_flat[index]
             depth = depth[depth > 0]
             if depth.size == 0 or float(np.median(depth)) > self.config.max_depth_m:
                 continue
-            out.append(Detection(self.instances[inst_id].object_type, mask, _bbox(mask), 1.0,
-                                 inst_id))
+            out.append(Detection(self.instances[inst_id].object_type, ids == inst_id,
+                                 _bbox_of_pixels(index, ids.shape[1]), 1.0, inst_id,
+                                 pixel_index=index))
         return out
 
 
@@ -108,9 +126,15 @@ class NoisyPerception(GroundTruthPerception):
         return out
 
 
-def backproject(frame: Frame, mask: np.ndarray) -> np.ndarray:
-    """Map-frame points (N, 3) of the mask's pixels that have depth."""
-    ys, xs = np.nonzero(mask & (frame.depth_m > 0))
+def backproject(frame: Frame, mask: np.ndarray, pixel_index: np.ndarray | None = None
+                ) -> np.ndarray:
+    """Map-frame points (N, 3) of the mask's pixels that have depth (``pixel_index``: the
+    mask's pixels as ascending flat indices, when known)."""
+    if pixel_index is None:
+        ys, xs = np.nonzero(mask & (frame.depth_m > 0))
+    else:
+        index = pixel_index[frame.depth_m.reshape(-1)[pixel_index] > 0]
+        ys, xs = np.divmod(index, frame.depth_m.shape[1])
     z = frame.depth_m[ys, xs].astype(np.float64)
     K = frame.K
     x = (xs - K[0, 2]) / K[0, 0] * z
@@ -129,7 +153,7 @@ def observation_position(frame: Frame, det: Detection, max_depth_m: float = 10.0
     centre), as the robot's perception node computes it.
     """
     if det.mask is not None:
-        pts = backproject(frame, det.mask)
+        pts = backproject(frame, det.mask, det.pixel_index)
         return np.median(pts, axis=0) if len(pts) else None
     depth = depth_to_metres(frame.depth_m, "32FC1", min_m=0.05, max_m=max_depth_m)
     z = robust_depth(depth, det.bbox)

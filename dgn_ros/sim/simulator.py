@@ -19,7 +19,7 @@ import dgn_ros.sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 import mujoco
 
 from dgn_ros.sim.config import SimulatorConfig
-from dgn_ros.sim.geometry import points_in_polygon
+from dgn_ros.sim.geometry import point_in_edges, polygon_edges
 from dgn_ros.sim.house import House
 from dgn_ros.sim.scene import ROBOT_GROUP, build_scene
 
@@ -29,6 +29,60 @@ EXTRA_ACTIONS = ("MoveBack",)
 MJ_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
 # Compare segmentation object types with a plain int: the enum costs ~600 ms a frame (DESIGN §5).
 GEOM_OBJTYPE = int(mujoco.mjtObj.mjOBJ_GEOM)
+
+
+def depth_and_segmentation(renderer: mujoco.Renderer) -> tuple[np.ndarray, np.ndarray] | None:
+    """Metric depth (H, W) float32 and segmentation (H, W, 2) int32 (object id, object type)
+    of the renderer's current scene from one render pass, as ``mujoco.Renderer``'s depth and
+    segmentation modes give them from two: both modes render with the same segment flags,
+    and one ``mjr_readPixels`` reads the colour and depth buffers together. A third of a
+    step's rendering saved (a test compares the two ways pixel for pixel). None when this
+    mujoco's Renderer lacks the attributes used here (its internals), so the caller renders
+    twice instead."""
+    try:
+        scene, rect, context = renderer._scene, renderer._rect, renderer._mjr_context
+        model, gl, h, w = renderer._model, renderer._gl_context, renderer._height, renderer._width
+    except AttributeError:
+        return None
+    if context is None:
+        raise RuntimeError("render cannot be called after close")
+    flags = scene.flags.copy()
+    try:
+        scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True
+        scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
+        if gl:
+            gl.make_current()
+        colour = np.empty((h, w, 3), dtype=np.uint8)
+        depth = np.empty((h, w), dtype=np.float32)
+        mujoco.mjr_render(rect, scene, context)
+        mujoco.mjr_readPixels(colour, depth, rect, context)
+    finally:
+        np.copyto(scene.flags, flags)
+    # the depth buffer to metres, in the precision mujoco.Renderer uses
+    extent = model.stat.extent
+    zfar, znear = np.float32(model.vis.map.zfar * extent), np.float32(model.vis.map.znear * extent)
+    z = depth.astype(np.float64)
+    if scene.camera[0].orthographic:
+        z = zfar - z * (zfar - znear)
+    else:
+        c_coef = -(zfar + znear) / (zfar - znear)
+        d_coef = -(np.float32(2) * zfar * znear) / (zfar - znear)
+        c_coef = np.float32(-0.5) * c_coef - np.float32(0.5)    # reversed Z
+        d_coef = np.float32(-0.5) * d_coef
+        z = d_coef / (z + c_coef)
+    depth = z.astype(np.float32)
+    # segment colours to (object id, object type); segment id 0 is the background
+    ids = colour.astype(np.uint32)
+    segid = ids[:, :, 0] + ids[:, :, 1] * (2 ** 8) + ids[:, :, 2] * (2 ** 16)
+    lut = np.full((scene.ngeom + 1, 2), -1, dtype=np.int32)
+    visible = [g for g in scene.geoms[:scene.ngeom] if g.segid != -1]
+    rows = np.array([g.segid + 1 for g in visible], np.int32)
+    lut[rows, 0] = np.array([g.objid for g in visible], np.int32)
+    lut[rows, 1] = np.array([g.objtype for g in visible], np.int32)
+    seg = lut[segid]
+    if gl:    # EGL and OSMesa images come upside down
+        depth, seg = np.flipud(depth), np.flipud(seg)
+    return np.ascontiguousarray(depth), np.ascontiguousarray(seg)
 
 
 class SimulatorError(ValueError):
@@ -92,6 +146,7 @@ class HouseSimulator:
             o.instance_id: InstanceInfo(o.instance_id, o.object_id, o.object_type, o.asset_id,
                                         o.centre.copy(), o.size.copy(), o.footprint(), o.parent)
             for o in house.objects}
+        self._room_edges = [polygon_edges(r.polygon) for r in house.rooms]
         self._renderer: mujoco.Renderer | None = None
         self._free_cache: dict[tuple[int, int], bool] = {}
         self._pose = (0.0, 0.0, 0.0)
@@ -112,8 +167,7 @@ class HouseSimulator:
         mujoco.mj_camlight(self.model, self.data)  # camera poses are computed here, not above
 
     def on_floor(self, x: float, y: float) -> bool:
-        pt = np.array([[x, y]])
-        return any(points_in_polygon(pt, r.polygon)[0] for r in self.house.rooms)
+        return any(point_in_edges(x, y, edges) for edges in self._room_edges)
 
     def is_free(self, x: float, y: float) -> bool:
         """True when the robot cylinder at (x, y) is on the floor and touches nothing."""
@@ -236,6 +290,23 @@ class HouseSimulator:
         cam = self.scene.camera_id
         renderer.update_scene(self.data, camera=cam, scene_option=self._option)
         rgb = renderer.render().copy()
+        both = depth_and_segmentation(renderer)
+        if both is not None:
+            depth, seg = both
+        else:
+            depth, seg = self._depth_and_segmentation_apart(renderer)
+        is_geom = (seg[..., 1] == GEOM_OBJTYPE) & (seg[..., 0] >= 0)
+        instance_ids = self._instance_ids(seg)
+        depth[(~is_geom) | (depth >= self.config.depth_max_m)] = 0.0
+        return Frame(rgb=rgb, depth_m=depth, instance_ids=instance_ids,
+                     K=self.K.copy(), T_map_camera=self.camera_pose(), robot_pose=self._pose,
+                     stamp=self.stamp)
+
+    def _depth_and_segmentation_apart(self, renderer: mujoco.Renderer
+                                      ) -> tuple[np.ndarray, np.ndarray]:
+        """Depth and segmentation from two passes of ``mujoco.Renderer``'s own modes (the
+        reference :func:`depth_and_segmentation` is tested against)."""
+        cam = self.scene.camera_id
         renderer.enable_depth_rendering()
         renderer.update_scene(self.data, camera=cam, scene_option=self._option)
         depth = renderer.render().astype(np.float32, copy=True)
@@ -244,12 +315,7 @@ class HouseSimulator:
         renderer.update_scene(self.data, camera=cam, scene_option=self._option)
         seg = renderer.render()
         renderer.disable_segmentation_rendering()
-        is_geom = (seg[..., 1] == GEOM_OBJTYPE) & (seg[..., 0] >= 0)
-        instance_ids = self._instance_ids(seg)
-        depth[(~is_geom) | (depth >= self.config.depth_max_m)] = 0.0
-        return Frame(rgb=rgb, depth_m=depth, instance_ids=instance_ids,
-                     K=self.K.copy(), T_map_camera=self.camera_pose(), robot_pose=self._pose,
-                     stamp=self.stamp)
+        return depth, seg
 
     def render_instance_ids_at(self, pose: tuple[float, float, float]) -> np.ndarray:
         """Only the instance-id image from ``pose`` (one render pass: visibility checks)."""

@@ -134,6 +134,18 @@ def test_integrate_depth_wall_and_floor():
         g.integrate_depth(depth, np.eye(2), np.eye(4))
 
 
+def test_flat_cells_are_numpys_sorted_unique():
+    """The map's flat cell indices come from a mask of the map; they must be what
+    np.unique gave (sorted, each once), and rows decoded from them np.unique(axis=0)'s."""
+    g = OccupancyGrid.around(0.0, 0.0, GridConfig())
+    rng = np.random.default_rng(3)
+    cells = np.stack([rng.integers(0, g.shape[0], 5000), rng.integers(0, g.shape[1], 5000)], 1)
+    flat = g._flat(cells)
+    np.testing.assert_array_equal(flat, np.unique(cells[:, 0] * g.shape[1] + cells[:, 1]))
+    np.testing.assert_array_equal(np.stack(np.divmod(flat, g.shape[1]), 1),
+                                  np.unique(cells, axis=0))
+
+
 def test_actions_hand_cases():
     assert apply_action((0, 0, 0), "MoveLeft") == pytest.approx((0, 0.25, 0))
     assert apply_action((0, 0, 0), "RotateRight")[2] == pytest.approx(-math.pi / 2)

@@ -303,3 +303,28 @@ def test_resume_refuses_another_run_or_none(tmp_path, capsys):
     j = argv.index("--workers")
     more = argv[:j + 1] + ["2"] + argv[j + 2:]
     assert eval_cli.main(more + ["--out", str(out), "--episodes", "2", "--resume"]) == 0
+
+
+def test_ground_truth_detections_match_their_masks():
+    """Detections come from one sort of the instance image: each one's box, pixel index and
+    centre must be those its own mask gives (the old scan of the image per instance)."""
+    import numpy as np
+    from dgn_ros.paths import data_dir as _data_dir
+    from dgn_ros.sim.house import AssetIndex, load_houses
+    from dgn_ros.sim.perception import _bbox, backproject
+
+    (_, house), = list(load_houses(_data_dir() / "houses" / "single-room.jsonl.gz",
+                                   AssetIndex.load(), indices={0}))
+    with HouseSimulator(house, SimulatorConfig(width=96, height=72)) as sim:
+        sim.reset()
+        frame = sim.render()
+        dets = GroundTruthPerception(sim.instances, PerceptionConfig(min_pixels=1)).detect(frame)
+        assert len(dets) >= 2
+        for det in dets:
+            assert det.bbox == _bbox(det.mask)
+            np.testing.assert_array_equal(det.pixel_index, np.flatnonzero(det.mask))
+            np.testing.assert_array_equal(backproject(frame, det.mask, det.pixel_index),
+                                          backproject(frame, det.mask))
+        shown = {d.instance_hint for d in dets}
+        assert shown == set(np.unique(frame.instance_ids[frame.instance_ids >= 0]).tolist()
+                            ) & set(sim.instances)

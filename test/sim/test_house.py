@@ -122,3 +122,20 @@ def test_load_houses_reports_bad_lines_and_goes_on(tmp_path):
 def test_missing_houses_file_is_clear(tmp_path):
     with pytest.raises(FileNotFoundError, match="does not exist"):
         list(load_houses(tmp_path / "none.jsonl.gz", TEST_ASSETS))
+
+
+def test_point_in_edges_agrees_with_points_in_polygon():
+    """The simulator's floor test for one point gives the vectorised test's answer, on and
+    off the polygons' edges and corners (grid-aligned, like ProcTHOR rooms)."""
+    import numpy as np
+    from dgn_ros.sim.geometry import point_in_edges, points_in_polygon, polygon_edges
+
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        n = int(rng.integers(3, 12))
+        ang, r = np.sort(rng.uniform(0, 2 * np.pi, n)), rng.uniform(1, 5, n)
+        poly = np.round(np.stack([r * np.cos(ang), r * np.sin(ang)], 1) * 4) / 4
+        pts = np.round(rng.uniform(-6, 6, (200, 2)) * 8) / 8
+        edges = polygon_edges(poly)
+        got = [point_in_edges(float(x), float(y), edges) for x, y in pts]
+        assert got == points_in_polygon(pts, poly).tolist()

@@ -136,3 +136,23 @@ def test_door_hole_cuts_the_wall():
     assert (0.0, 1.0, 0.0, 2.5) in [tuple(round(v, 6) for v in p) for p in pieces]
     assert (1.0, 2.0, 2.0, 2.5) in [tuple(round(v, 6) for v in p) for p in pieces]
     assert (2.0, 4.0, 0.0, 2.5) in [tuple(round(v, 6) for v in p) for p in pieces]
+
+
+def test_one_pass_depth_and_segmentation_equal_mujocos_two_modes(real_house):
+    """The frame's depth and segmentation come from one render pass; mujoco.Renderer's own
+    depth and segmentation modes, two passes, must give the same pixels."""
+    from dgn_ros.sim.simulator import depth_and_segmentation
+
+    real_house.reset()
+    for yaw in (0.0, 1.3, 2.9):
+        x, y, _ = real_house.pose
+        real_house.set_pose(x, y, yaw, check=False)
+        renderer = real_house._get_renderer()
+        renderer.update_scene(real_house.data, camera=real_house.scene.camera_id,
+                              scene_option=real_house._option)
+        depth, seg = depth_and_segmentation(renderer)
+        ref_depth, ref_seg = real_house._depth_and_segmentation_apart(renderer)
+        assert depth.dtype == ref_depth.dtype == np.float32 and seg.dtype == ref_seg.dtype
+        np.testing.assert_array_equal(depth, ref_depth)
+        np.testing.assert_array_equal(seg, ref_seg)
+        assert (seg[..., 0] >= 0).any() and (depth > 0).any()
