@@ -21,6 +21,7 @@ import numpy as np
 
 from dgn_ros.perception.models.artifacts import ModelFileError
 from dgn_ros.perception.onnx_session import open_session
+from dgn_ros.perception.segmentation import instance_pixels, pixel_box
 
 
 @dataclass
@@ -367,17 +368,15 @@ class GroundTruthSegmentationDetector:
         if seg.ndim != 2 or not np.issubdtype(seg.dtype, np.integer):
             raise ValueError(f"segmentation must be an (H, W) integer image, got {seg.shape} "
                              f"{seg.dtype}")
-        ids, counts = np.unique(seg, return_counts=True)
         out = []
-        for inst, count in zip(ids.tolist(), counts.tolist()):
+        for inst, index in instance_pixels(seg):
             category = self.id_to_category.get(inst)
-            if category is None or count < self.min_pixels:
+            if category is None or index.size < self.min_pixels:
                 continue
-            mask = seg == inst
-            ys, xs = np.nonzero(mask)
-            out.append(Detection(category, 1.0, (float(xs.min()), float(ys.min()),
-                                                 float(xs.max() + 1), float(ys.max() + 1)),
-                                 mask=mask, instance_hint=int(inst)))
+            x0, y0, x1, y1 = pixel_box(index, seg.shape[1])
+            out.append(Detection(category, 1.0, (float(x0), float(y0), float(x1 + 1),
+                                                 float(y1 + 1)),
+                                 mask=seg == inst, instance_hint=int(inst)))
         out.sort(key=lambda d: -int(d.mask.sum()) if d.mask is not None else 0)
         return out
 

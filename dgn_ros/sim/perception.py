@@ -19,6 +19,7 @@ from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
 from dgn_ros.perception.backprojection import (CameraIntrinsics, backproject as backproject_pixel,
                                                depth_to_metres, robust_depth, to_map)
+from dgn_ros.perception.segmentation import instance_pixels, pixel_box
 from dgn_ros.perception.keypoints import KeypointExtractor, Keypoints, make_keypoint_extractor
 from dgn_ros.sim.config import PerceptionConfig, SimConfigError
 from dgn_ros.sim.simulator import Frame, InstanceInfo
@@ -48,13 +49,6 @@ def _bbox(mask: np.ndarray) -> tuple[float, float, float, float]:
     return float(xs.min()), float(ys.min()), float(xs.max()), float(ys.max())
 
 
-def _bbox_of_pixels(index: np.ndarray, width: int) -> tuple[float, float, float, float]:
-    """:func:`_bbox` from ascending flat pixel indices (rows first, so the rows' bounds are
-    the first and last index's)."""
-    xs = index % width
-    return float(xs.min()), float(index[0] // width), float(xs.max()), float(index[-1] // width)
-
-
 class GroundTruthPerception:
     """Per-instance masks with categories straight from the segmentation image."""
 
@@ -70,26 +64,19 @@ class GroundTruthPerception:
         valid = ids >= 0
         if not valid.any():
             return []
-        # one stable sort of the image: each instance's pixels in row-major order, as
-        # np.nonzero of its mask gives them (a scan of the image per instance cost 2 ms a frame)
-        flat = ids.reshape(-1)
-        order = np.argsort(flat, kind="stable")
-        sorted_ids = flat[order]
-        starts = np.flatnonzero(np.diff(sorted_ids, prepend=sorted_ids[0] - 1))
-        present, counts = sorted_ids[starts], np.diff(starts, append=sorted_ids.size)
         depth_flat = frame.depth_m.reshape(-1)
         out = []
-        for inst_id, start, count in zip(present.tolist(), starts.tolist(), counts.tolist()):
-            if inst_id < 0 or count < self.config.min_pixels or inst_id not in self.instances:
+        for inst_id, index in instance_pixels(ids):
+            if inst_id < 0 or index.size < self.config.min_pixels or \
+                    inst_id not in self.instances:
                 continue
-            index = order[start:start + count]
             depth = depth_flat[index]
             depth = depth[depth > 0]
             if depth.size == 0 or float(np.median(depth)) > self.config.max_depth_m:
                 continue
-            out.append(Detection(self.instances[inst_id].object_type, ids == inst_id,
-                                 _bbox_of_pixels(index, ids.shape[1]), 1.0, inst_id,
-                                 pixel_index=index))
+            box = tuple(float(v) for v in pixel_box(index, ids.shape[1]))
+            out.append(Detection(self.instances[inst_id].object_type, ids == inst_id, box,
+                                 1.0, inst_id, pixel_index=index))
         return out
 
 

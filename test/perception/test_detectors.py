@@ -147,3 +147,23 @@ def test_ground_truth_segmentation_backend():
     assert found[0].mask.sum() == 200
     with pytest.raises(ValueError, match="segmentation"):
         det.detect(np.zeros((40, 60, 3), np.uint8))
+
+
+def test_instance_pixels_are_each_masks_nonzero_pixels():
+    """One sort of the image stands for a scan per instance: every id's pixels, in the
+    order np.nonzero of its mask gives them, and the box of its pixels."""
+    from dgn_ros.perception.segmentation import instance_pixels, pixel_box
+
+    rng = np.random.default_rng(5)
+    seg = np.full((48, 64), -1, np.int32)
+    for _ in range(25):
+        y, x, h, w = (int(v) for v in rng.integers(0, 40, 4))
+        seg[y:y + h + 1, x:x + w + 1] = int(rng.integers(0, 30))
+    got = instance_pixels(seg)
+    assert [i for i, _ in got] == np.unique(seg).tolist()
+    for inst, index in got:
+        mask = seg == inst
+        np.testing.assert_array_equal(index, np.flatnonzero(mask))
+        ys, xs = np.nonzero(mask)
+        assert pixel_box(index, seg.shape[1]) == (xs.min(), ys.min(), xs.max(), ys.max())
+    assert instance_pixels(np.zeros((0, 4), np.int32)) == []
