@@ -19,8 +19,8 @@ from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
 from dgn_ros.perception.backprojection import (CameraIntrinsics, backproject as backproject_pixel,
                                                depth_to_metres, robust_depth, to_map)
-from dgn_ros.perception.segmentation import instance_pixels, pixel_box
 from dgn_ros.perception.keypoints import KeypointExtractor, Keypoints, make_keypoint_extractor
+from dgn_ros.perception.segmentation import instance_pixels, pixel_box
 from dgn_ros.sim.config import PerceptionConfig, SimConfigError
 from dgn_ros.sim.simulator import Frame, InstanceInfo
 
