@@ -368,17 +368,17 @@ class GroundTruthSegmentationDetector:
         if seg.ndim != 2 or not np.issubdtype(seg.dtype, np.integer):
             raise ValueError(f"segmentation must be an (H, W) integer image, got {seg.shape} "
                              f"{seg.dtype}")
-        out = []
+        found = []
         for inst, index in instance_pixels(seg):
             category = self.id_to_category.get(inst)
             if category is None or index.size < self.min_pixels:
                 continue
             x0, y0, x1, y1 = pixel_box(index, seg.shape[1])
-            out.append(Detection(category, 1.0, (float(x0), float(y0), float(x1 + 1),
-                                                 float(y1 + 1)),
-                                 mask=seg == inst, instance_hint=int(inst)))
-        out.sort(key=lambda d: -int(d.mask.sum()) if d.mask is not None else 0)
-        return out
+            found.append((index.size, Detection(category, 1.0, (float(x0), float(y0),
+                                                                float(x1 + 1), float(y1 + 1)),
+                                                mask=seg == inst, instance_hint=int(inst))))
+        found.sort(key=lambda sized: -sized[0])   # largest first; stable, ids ascending on ties
+        return [det for _, det in found]
 
 
 #: detector backend → default fetched model (``make models``)

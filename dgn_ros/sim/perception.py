@@ -61,9 +61,6 @@ class GroundTruthPerception:
 
     def detect(self, frame: Frame) -> list[Detection]:
         ids = frame.instance_ids
-        valid = ids >= 0
-        if not valid.any():
-            return []
         depth_flat = frame.depth_m.reshape(-1)
         out = []
         for inst_id, index in instance_pixels(ids):
