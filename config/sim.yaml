@@ -19,7 +19,7 @@ episodes:
   grid_m: 0.25
   success_distance_m: 1.0
   goal_distance_m: 1.0
-  min_goal_pixels: 40
+  min_goal_pixels: 40              # target pixels the goal image must show; its centre column must cross them
   min_path_m: 1.0
   max_steps: 500
   target_categories: []   # empty: the COCO-covered AI2-THOR types (dgn_ros/core/vocabulary.py)

@@ -68,7 +68,9 @@ class EpisodeConfig:
     grid_m: float = 0.25  # reachable-grid spacing
     success_distance_m: float = 1.0  # Done within this of the target's footprint
     goal_distance_m: float = 1.0  # goal image taken within this of the target
-    min_goal_pixels: int = 40  # target pixels the goal image must show (at its resolution)
+    #: target pixels the goal image must show (at its resolution), its centre column crossing
+    #: them (episodes.goal_view_shows_target)
+    min_goal_pixels: int = 40
     min_path_m: float = 1.0  # shortest path at least this long (no trivial episodes)
     max_steps: int = 500
     target_categories: tuple[str, ...] = ()  # empty: the default COCO-covered list

@@ -1,8 +1,9 @@
 """Image-goal navigation episodes, drawn deterministically by seed and saved as JSON.
 
 An episode (paper Sec. IV-A): a target instance of a category the detector vocabulary covers, a
-goal image rendered from a reachable pose within ``goal_distance_m`` of the target and facing it,
-a random reachable start in the same connected free space as the target, and the geodesic
+goal image rendered from a reachable pose within ``goal_distance_m`` of the target and facing it
+(the image's centre column crosses the target: :func:`goal_view_shows_target`), a random
+reachable start in the same connected free space as the target, and the geodesic
 shortest-path length ℓ on the reachable grid from the start to the success region (grid nodes
 within ``success_distance_m`` of the target's floor footprint). The random stream of a house is
 seeded with ``(seed, house index)``, so episodes do not depend on worker order.
@@ -111,6 +112,21 @@ def target_pixels(frame: Frame, instance_id: int) -> int:
     return int(np.count_nonzero(frame.instance_ids == instance_id))
 
 
+def goal_view_shows_target(ids: np.ndarray, instance_id: int, min_pixels: int) -> bool:
+    """True when an instance-id image taken facing the target is a view of it: at least
+    ``min_pixels`` of the target, and the image's centre column crosses them.
+
+    A view turned to the target's centre can still show only what pokes past something
+    nearer: dev-C drew a toilet seen as a strip 3 pixels wide at the image's edge behind a
+    wall corner, and a wall television as 3 rows at the top, both over the pixel count. No
+    one would hand a robot such a goal image, and no goal rule reads the target from it
+    (both episodes ended at once, the goal image read as nothing)."""
+    target = ids == instance_id
+    if int(np.count_nonzero(target)) < min_pixels:
+        return False
+    return bool(target[:, ids.shape[1] // 2].any())
+
+
 def generate_house_episodes(sim: HouseSimulator, grid: ReachableGrid, config: EpisodeConfig,
                             house_file: str, count: int | None = None) -> list[Episode]:
     """Up to ``count`` (default ``episodes_per_house``) episodes in one house, deterministic."""
@@ -136,7 +152,7 @@ def generate_house_episodes(sim: HouseSimulator, grid: ReachableGrid, config: Ep
             gx, gy = grid.position(goal_nodes[int(k)])
             yaw = math.atan2(inst.centre[1] - gy, inst.centre[0] - gx)
             ids = sim.render_instance_ids_at((gx, gy, yaw))
-            if int(np.count_nonzero(ids == inst.instance_id)) >= config.min_goal_pixels:
+            if goal_view_shows_target(ids, inst.instance_id, config.min_goal_pixels):
                 goal_pose = [gx, gy, yaw]
                 break
         if goal_pose is None:

@@ -6,8 +6,8 @@ import pytest
 
 from dgn_ros.paths import data_dir
 from dgn_ros.sim.config import EpisodeConfig, SimulatorConfig
-from dgn_ros.sim.episodes import (EpisodeError, generate_house_episodes, load_episodes,
-                                  save_episodes)
+from dgn_ros.sim.episodes import (EpisodeError, generate_house_episodes, goal_view_shows_target,
+                                  load_episodes, save_episodes)
 from dgn_ros.sim.house import AssetIndex, load_houses, parse_house
 from dgn_ros.sim.navmesh import ReachableGrid
 from dgn_ros.sim.simulator import HouseSimulator
@@ -63,10 +63,23 @@ def test_episodes_are_deterministic_and_round_trip(dev_house, tmp_path):
         assert ep.distance_to_target(*ep.goal_pose[:2]) <= cfg.goal_distance_m + 1e-9
         ids = sim.render_instance_ids_at(tuple(ep.goal_pose))
         assert np.count_nonzero(ids == ep.target_instance) >= cfg.min_goal_pixels
+        assert goal_view_shows_target(ids, ep.target_instance, cfg.min_goal_pixels)
     path = tmp_path / "eps.json"
     save_episodes(path, a, {"seed": 3})
     header, loaded = load_episodes(path)
     assert header["seed"] == 3 and [e.to_dict() for e in loaded] == [e.to_dict() for e in a]
+
+
+def test_a_goal_view_must_show_the_target_where_it_faces():
+    """A target over the pixel count but only at the image's edge (behind a wall corner, a
+    wall television's lowest rows) is not a goal image: the centre column must cross it."""
+    ids = np.full((24, 32), -1, np.int32)
+    ids[:, 28:31] = 7                      # 72 pixels at the right edge
+    assert not goal_view_shows_target(ids, 7, 40)
+    ids[10:14, 14:20] = 7                  # and a patch across the centre column (x = 16)
+    assert goal_view_shows_target(ids, 7, 40)
+    assert not goal_view_shows_target(ids, 7, 200)   # too few pixels
+    assert not goal_view_shows_target(ids, 8, 1)     # another instance
 
 
 def test_bad_episodes_file(tmp_path):
