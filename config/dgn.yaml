@@ -60,6 +60,7 @@ decision:                         # Sec. III-B
   visit_radius_m: 1.0
   min_frontier_cells: 10          # smaller frontier clusters (under 1 m of boundary) are left to the coverage search
   coverage_radius_m: 1.5          # no frontier left: go where the robot has not been within this; 0: off
+  coverage_final_radius_m: 0.75   # ... that done and no goal-category instance to guess: once more at this radius; 0: off
   frontier_distance: straight     # nearest frontier: straight (line) | driving (along free cells)
   frontier_prior_weight_m: 0.0    # metres nearer per unit of summed P(c|goal) of instances by a frontier; 0: off
   frontier_prior_radius_m: 2.0    # ... those within this of the frontier cell

@@ -43,7 +43,8 @@ Both rules share the goal test and the exploration fallback:
   not passed within ``coverage_radius_m`` (small objects are seen only from close by); with
   none left, the best
   unmatched goal-category node (highest m, then nearest) is taken as the goal - a best guess
-  rather than giving up - and without one the decision is ``none``. The best guess also
+  rather than giving up - and without one the coverage search once more at
+  ``coverage_final_radius_m``, then ``none``. The best guess also
   comes before exploring once the goal's step budget is nearly spent (``guess_reserve_steps``
   decisions left): a true goal instance whose view failed a test is better than a budget
   that runs out.
@@ -305,17 +306,22 @@ def _explore_or_best_guess(ctx: DecisionContext, matches: dict[int, tuple[float,
         guess = _goal_decision(ctx, matches, unconfirmed=True)
         if guess is not None:
             return guess
+        final = ctx.cfg.coverage_final_radius_m
+        if 0.0 < final < ctx.cfg.coverage_radius_m:
+            covered = cover_unvisited(ctx, final)
+            if covered.kind == "explore":
+                return covered
     return d
 
 
-def cover_unvisited(ctx: DecisionContext) -> Decision:
-    """With no frontier left, the nearest reachable free cell farther than
-    ``coverage_radius_m`` from everywhere the robot has been (and from every exploration
-    target it reached, or gave up on from nearby): a fully mapped room still hides what is
-    too small to be detected from across it, and the robot used to say Done there with half
-    its budget left. Each target reached covers its surroundings, so the search ends once
-    every reachable cell is within the radius of the robot's path."""
-    radius = ctx.cfg.coverage_radius_m
+def cover_unvisited(ctx: DecisionContext, radius: float | None = None) -> Decision:
+    """With no frontier left, the nearest reachable free cell farther than ``radius``
+    (default ``coverage_radius_m``) from everywhere the robot has been (and from every
+    exploration target it reached, or gave up on from nearby): a fully mapped room still
+    hides what is too small to be detected from across it, and the robot used to say Done
+    there with half its budget left. Each target reached covers its surroundings, so the
+    search ends once every reachable cell is within the radius of the robot's path."""
+    radius = ctx.cfg.coverage_radius_m if radius is None else radius
     grid = ctx.grid
     if radius <= 0 or grid is None:
         return Decision("none", reason="no candidate instance, no frontier, no coverage search")

@@ -165,6 +165,10 @@ class Navigator:
         #: success_radius_m of it (see _reached)
         self._goal_reapproached: int | None = None
         self._step_xy: tuple[float, float] | None = None   # where the last step was decided
+        self._driven_m = 0.0   # metres between the poses the steps were decided at
+        #: the instance sub-target being driven to: (node id, where the robot was when it was
+        #: first planned to, _driven_m then); see _is_detour
+        self._pursuit: tuple[int, tuple[float, float], float] | None = None
         self._narrow = False   # planning with narrow_passage_radius_m (see _step)
         self._looked_before_done = False   # the look-around before Done was made (this goal)
         #: the goal node's position the look before Done was made for, until the decision
@@ -207,6 +211,7 @@ class Navigator:
         self._goal_scan = None
         self._goal_fits = {}
         self._state = _StepState()
+        self._pursuit = None
         self._goal_approach_xy = None
         self._goal_approach_node = None
         self._goal_reapproached = None
@@ -545,7 +550,28 @@ class Navigator:
                 and self.ikg.node(dec.node_id)["category"] == self.goal.category):
             return False
         straight = math.hypot(plan.goal_xy[0] - pose[0], plan.goal_xy[1] - pose[1])
-        return plan.length > ratio * straight + DETOUR_SLACK_M
+        if plan.length > ratio * straight + DETOUR_SLACK_M:
+            return True
+        # the same bound on the whole drive to an instance since it was first planned to:
+        # each re-plan from farther round may pass the test above on its own (dev-26-1: a
+        # pillow 2.65 m off when chosen, 4 m driven, then a 6 m re-plan from 4.65 m away)
+        pursuit = self._pursuit
+        if dec.node_id is None or pursuit is None or pursuit[0] != dec.node_id:
+            return False
+        origin, driven = pursuit[1], self._driven_m - pursuit[2]
+        straight = math.hypot(plan.goal_xy[0] - origin[0], plan.goal_xy[1] - origin[1])
+        return driven + plan.length > ratio * straight + DETOUR_SLACK_M
+
+    def _follow(self, plan: PlannedPath, pose: tuple[float, float, float]) -> None:
+        """Drive ``plan`` from now on; a plan to another instance than the one being driven
+        to starts a new pursuit (see _is_detour)."""
+        st = self._state
+        st.plan, st.queue = plan, list(plan.actions)
+        nid = plan.decision.node_id
+        if nid is None:
+            self._pursuit = None
+        elif self._pursuit is None or self._pursuit[0] != nid:
+            self._pursuit = (nid, (pose[0], pose[1]), self._driven_m)
 
     def _path_blocked(self, plan: PlannedPath, robot_xy: tuple[float, float]) -> bool:
         blocked = self._blocked(robot_xy, plan.inflation_m)
@@ -567,6 +593,8 @@ class Navigator:
         st = self._state
         p = self.cfg.planning
         pose = (float(robot_pose[0]), float(robot_pose[1]), float(robot_pose[2]))
+        if self._step_xy is not None:
+            self._driven_m += math.hypot(pose[0] - self._step_xy[0], pose[1] - self._step_xy[1])
         self._step_xy = (pose[0], pose[1])
         last = self.travelled_xy[-1] if self.travelled_xy else None
         if last is None or math.hypot(pose[0] - last[0], pose[1] - last[1]) >= p.move_step_m:
@@ -610,13 +638,17 @@ class Navigator:
         elif st.plan is not None:
             kept = self._replan_same_instance(st.plan, pose, goal_seen)
             if kept is not None:
-                st.plan, st.queue = kept, list(kept.actions)
+                self._follow(kept, pose)
                 return self._emit(pose)
         for _ in range(4):  # a reached target may need another decision at once
             decision = self.decide(pose)
             look_xy, self._look_xy = self._look_xy, None
-            if look_xy is not None and not (
-                    decision.kind == "instance" and decision.is_goal and
+            # after the look: Done, unless a goal node near the one it was made for is now
+            # preferred; a decision for no goal node at all (the look's views withdrew every
+            # confirmation) is followed instead (dev-C's dev-72-0: a copy unconfirmed, the
+            # robot said Done there while Eq. 5 had picked the goal chair 2.5 m on)
+            if look_xy is not None and decision.is_goal and not (
+                    decision.kind == "instance" and
                     decision.target_xy is not None and
                     math.dist(decision.target_xy, look_xy) <= _LOOK_BEFORE_DONE_RADIUS_M):
                 decision = dataclasses.replace(decision, kind="done",
@@ -648,7 +680,8 @@ class Navigator:
             if not plan.actions:
                 self._reached(plan, pose, closest=True)
                 continue
-            st.plan, st.queue, st.idle_turns = plan, list(plan.actions), 0
+            self._follow(plan, pose)
+            st.idle_turns = 0
             return self._emit(pose)
         # nothing to go to: look around, then give up
         st.plan, st.queue = None, []

@@ -410,6 +410,42 @@ def test_cover_unvisited_picks_the_nearest_place_not_yet_passed():
     assert decide([(0.5, 1.0)], radius=0.0).kind == "none"              # off
 
 
+def test_a_final_tighter_coverage_pass_comes_before_giving_up_but_after_the_best_guess():
+    """decision.coverage_final_radius_m: a corridor covered at 1.5 m is searched once more
+    at 0.75 m before the decision is none (a goal hidden from every place passed: dev-C's
+    dev-133-0 said Done after 52 of its 500 steps); a goal-category instance seen, the best
+    guess comes first; 0 turns the pass off."""
+    grid = OccupancyGrid(0.1, (-0.1, -0.1), (22, 62))    # a walled 6 m x 2 m corridor
+    xs, ys = np.meshgrid(np.arange(0.05, 6.0, 0.05), np.arange(0.05, 2.0, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    walls = [(x, y) for x in np.arange(-0.05, 6.1, 0.05) for y in (-0.05, 2.05)] + \
+            [(x, y) for x in (-0.05, 6.05) for y in np.arange(-0.05, 2.1, 0.05)]
+    for _ in range(5):
+        grid.mark_obstacles(np.array(walls))
+    travelled = tuple((x, 1.0) for x in np.arange(0.5, 6.0, 0.5))   # along the middle
+
+    rng = np.random.default_rng(3)
+    goal = GoalDescription("Pillow", np.zeros((40, 2)),
+                           rng.normal(size=(40, 16)).astype(np.float32))
+
+    def decide(ikg, final=0.75):
+        ctx = DecisionContext(ikg, goal, lambda c: 0.0, (0.5, 1.0), grid,
+                              DecisionConfig(coverage_final_radius_m=final),
+                              MutualNearestNeighbourMatcher(), travelled_xy=travelled)
+        return PriorityRule().decide(ctx)
+
+    d = decide(InternalKnowledgeGraph(CATS))
+    assert d.kind == "explore" and "within 0.8 m" in d.reason     # 0.75, as it prints
+    assert min(math.dist(d.target_xy, p) for p in travelled) > 0.65  # off the path (cells)
+    assert decide(InternalKnowledgeGraph(CATS), final=0.0).kind == "none"
+    ikg = InternalKnowledgeGraph(CATS)
+    ikg.add_observations([ob("Pillow", (5.5, 1.0, 0.4),       # unlike the goal image
+                             rng.normal(size=(40, 16)).astype(np.float32))])
+    ikg.mark_visited(ikg.node_ids[0])
+    d = decide(ikg)
+    assert d.is_goal and d.kind == "instance" and "best unconfirmed" in d.reason
+
+
 def test_the_travelled_path_is_never_blocked_by_the_inflation(ekg):
     """planning.clear_travelled_path: a 0.4 m gap in a wall is shut at the robot's
     0.2 m inflation; once the robot has driven through it, its centre line is open again
@@ -490,7 +526,8 @@ def test_a_sealed_doorway_is_tried_before_the_coverage_search(ekg):
 def test_after_the_look_before_done_only_a_copy_nearby_is_gone_to(ekg):
     """The look before Done was made for a goal node at (1, 0). A goal node the decision
     prefers after it within 3.5 m is approached (a copy round the same table); one 5 m off is
-    not: the robot says Done where it stands (dev-28-0: a bed in another room)."""
+    not: the robot says Done where it stands (dev-28-0: a bed in another room). A decision for
+    no goal node (the look withdrew every confirmation) is followed (dev-72-0)."""
     from dgn_ros.core.decision import Decision
 
     for target, done in (((6.0, 0.0), True), ((2.0, 0.5), False)):
@@ -499,6 +536,13 @@ def test_after_the_look_before_done_only_a_copy_nearby_is_gone_to(ekg):
         nav.decide = lambda pose, t=target: Decision("instance", 7, t, is_goal=True)
         assert (nav.step([], None, None, None, (0.0, 0.0, 0.0)) == "Done") is done
         assert nav._look_xy is None                 # only the decision after the look
+    # the look's views withdrew every confirmation: the decision is followed, no Done
+    nav = _room_navigator(ekg, **{"navigator.scan_at_start": False})
+    nav._look_xy = (1.0, 0.0)
+    nid, = nav.observe([ob("Pillow", (2.5, 0.0, 0.4))], robot_pose_xyyaw=(0.0, 0.0, 0.0))
+    nav.decide = lambda pose: Decision("instance", nid, (2.5, 0.0))
+    assert nav.step([], None, None, None, (0.0, 0.0, 0.0)) != "Done"
+    assert nav._state.plan is not None and nav._state.plan.decision.node_id == nid
 
 
 def test_no_look_before_done_without_the_steps_for_it(ekg, monkeypatch):
@@ -542,6 +586,44 @@ def test_a_correlated_object_behind_a_long_wall_is_not_toured_to(ekg):
     assert nav._state.plan.decision.node_id == bed and nav._state.plan.length > 15.0
     nav, pillow = step("Pillow")
     assert pillow not in nav.excluded and nav._state.plan.decision.node_id == pillow
+
+
+def test_the_whole_drive_to_a_correlated_object_is_bounded_not_each_replan(ekg):
+    """planning.max_detour_ratio bounds the drive since the instance was first planned to:
+    re-plans from farther round each pass the per-plan test on their own (dev-26-1: a pillow
+    2.65 m off when chosen, 4 m driven, then a 6 m re-plan from 4.65 m away). A plan to
+    another target starts a new pursuit; the goal's category is never given up."""
+    from dgn_ros.core.decision import Decision
+    from dgn_ros.core.navigator import PlannedPath
+
+    nav = _room_navigator(ekg, **{"navigator.scan_at_start": False})
+    bed, = nav.observe([ob("Bed", (2.0, 0.0, 0.4))], robot_pose_xyyaw=(0.0, 0.0, 0.0))
+
+    def plan(node, length, end=(2.0, 0.0)):
+        return PlannedPath([], [], ["MoveAhead"], length, Decision("instance", node, end),
+                           goal_xy=end)
+
+    nav._follow(plan(bed, 2.0), (0.0, 0.0, 0.0))          # chosen 2 m away
+    nav._driven_m += 6.0                                  # driven round since
+    here = (2.0, -2.5, 0.0)                               # 2.5 m from the bed now
+    again = plan(bed, 3.0)
+    assert 3.0 <= 3.0 * 2.5 + 2.0                         # the per-plan test alone passes
+    assert nav._is_detour(again, here)                    # 6 + 3 > 3 * 2 + 2
+    assert not nav._is_detour(plan(bed, 1.5), here)       # 6 + 1.5 is within it
+    off = _room_navigator(ekg, **{"navigator.scan_at_start": False,
+                                  "planning.max_detour_ratio": 0.0})
+    off._follow(plan(bed, 2.0), (0.0, 0.0, 0.0))
+    off._driven_m += 6.0
+    assert not off._is_detour(again, here)                # off
+
+    nav._follow(plan(None, 1.0, (0.0, 1.0)), here)        # a frontier in between
+    assert nav._pursuit is None
+    nav._follow(again, here)                              # the bed again: a new pursuit
+    assert not nav._is_detour(plan(bed, 3.0), here)
+    pillow, = nav.observe([ob("Pillow", (2.0, 0.5, 0.4))], robot_pose_xyyaw=here)
+    nav._follow(plan(pillow, 2.0, (2.0, 0.5)), (0.0, 0.0, 0.0))
+    nav._driven_m += 20.0
+    assert not nav._is_detour(plan(pillow, 3.0, (2.0, 0.5)), here)   # the goal's category
 
 
 def test_scan_at_start_finds_a_goal_behind_the_robot(ekg):
