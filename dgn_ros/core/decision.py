@@ -347,7 +347,7 @@ def cover_unvisited(ctx: DecisionContext, radius: float | None = None) -> Decisi
     i = int(np.argmin(d))
     return Decision("explore", None, (float(xy[i, 0]), float(xy[i, 1])),
                     reason=f"no frontier left: nearest place not yet passed within "
-                           f"{radius:.1f} m ({d[i]:.2f} m)")
+                           f"{radius:g} m ({d[i]:.2f} m)")
 
 
 def _frontiers(ctx: DecisionContext) -> list:

@@ -435,7 +435,7 @@ def test_a_final_tighter_coverage_pass_comes_before_giving_up_but_after_the_best
         return PriorityRule().decide(ctx)
 
     d = decide(InternalKnowledgeGraph(CATS))
-    assert d.kind == "explore" and "within 0.8 m" in d.reason     # 0.75, as it prints
+    assert d.kind == "explore" and "within 0.75 m" in d.reason
     assert min(math.dist(d.target_xy, p) for p in travelled) > 0.65  # off the path (cells)
     assert decide(InternalKnowledgeGraph(CATS), final=0.0).kind == "none"
     ikg = InternalKnowledgeGraph(CATS)
