@@ -192,7 +192,8 @@ class DecisionConfig:
     #: from everywhere the robot has been, to see small objects from close by (a phone
     #: across a fully mapped room is a few pixels); 0: give up at once, as before.
     coverage_radius_m: float = field(default=1.5, metadata=value_range(0.0))
-    #: With that search done and no goal-category instance seen to take as the best guess,
+    #: With that search done and no goal-category instance left to take as the best guess
+    #: (none seen, or none reachable),
     #: the search once more at this tighter radius before giving up: a goal hidden from
     #: every place passed within ``coverage_radius_m`` (a television on the far side of a
     #: wall, a ball on a dresser's shelf) is otherwise never seen, and the robot said Done
