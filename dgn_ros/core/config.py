@@ -242,6 +242,10 @@ class PlanningConfig:
     #: unreachable one: the walls A* could not see yet make it a tour of the house (0: off;
     #: below 1 most sub-targets would be given up).
     max_detour_ratio: float = field(default=3.0, metadata=value_range(0.0))
+    #: The same bound for an instance of the goal's category not confirmed as the goal (0:
+    #: none, it is driven to however far round). One given up this way is marked visited,
+    #: not unreachable: the goal tests and the best guess still consider it.
+    candidate_detour_ratio: float = field(default=3.0, metadata=value_range(0.0))
     #: The cells the robot's centre has driven through are never blocked by the inflation
     #: (occupied cells stay blocked): the robot stood there, so it fits. Obstacle cells mapped
     #: later beside a passage inflated it shut behind the robot: a path back through it was

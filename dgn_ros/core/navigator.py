@@ -540,14 +540,15 @@ class Navigator:
         its end, plus DETOUR_SLACK_M. A* plans through unknown space; as the map fills in,
         each re-plan to a target the walls hide goes round farther (dev-56-0: 3.9 m to a
         pillow 2 m away, then 10, 17, 31 and 61 m, the robot driving after it through the
-        house). The goal itself, and instances of its category, are never given up this way."""
+        house). The goal itself is never given up this way; an instance of its category not
+        confirmed yet only at ``planning.candidate_detour_ratio`` (0: never)."""
         ratio = self.cfg.planning.max_detour_ratio
         dec = plan.decision
-        if ratio <= 0 or dec.is_goal:
+        if dec.is_goal:
             return False
-        if (dec.node_id is not None and dec.node_id in self.ikg.graph
-                and self.goal is not None
-                and self.ikg.node(dec.node_id)["category"] == self.goal.category):
+        if self._is_goal_candidate(dec):
+            ratio = self.cfg.planning.candidate_detour_ratio
+        if ratio <= 0:
             return False
         straight = math.hypot(plan.goal_xy[0] - pose[0], plan.goal_xy[1] - pose[1])
         if plan.length > ratio * straight + DETOUR_SLACK_M:
@@ -561,6 +562,12 @@ class Navigator:
         origin, driven = pursuit[1], self._driven_m - pursuit[2]
         straight = math.hypot(plan.goal_xy[0] - origin[0], plan.goal_xy[1] - origin[1])
         return driven + plan.length > ratio * straight + DETOUR_SLACK_M
+
+    def _is_goal_candidate(self, dec: Decision) -> bool:
+        """A decision for an instance of the goal's category that is not (yet) the goal."""
+        return (not dec.is_goal and dec.node_id is not None and dec.node_id in self.ikg.graph
+                and self.goal is not None
+                and self.ikg.node(dec.node_id)["category"] == self.goal.category)
 
     def _follow(self, plan: PlannedPath, pose: tuple[float, float, float]) -> None:
         """Drive ``plan`` from now on; a plan to another instance than the one being driven
@@ -668,6 +675,11 @@ class Navigator:
                 break
             plan = self.plan(pose, decision)
             if plan is not None and self._is_detour(plan, pose):
+                if self._is_goal_candidate(decision):
+                    # not worth the drive, but maybe the goal: the goal tests and the best
+                    # guess keep it (an excluded node is neither)
+                    self.ikg.mark_visited(decision.node_id)
+                    continue
                 plan = None   # worth as little as an unreachable one
             if plan is None:  # unreachable: never pick it again
                 if decision.node_id is not None:

@@ -8,7 +8,8 @@ from hypothesis import given, settings, strategies as st
 from dgn_ros.core.actions import apply_action
 from dgn_ros.core.config import DecisionConfig, IKGConfig, load_config
 from dgn_ros.core.decision import (DecisionContext, FallbackChainRule, GoalDescription,
-                                   PriorityRule, g_dis, g_fre, g_target, priority)
+                                   PriorityRule, g_dis, g_fre, g_target, goal_match_degrees,
+                                   priority)
 from dgn_ros.core.features import external_features
 from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph, ObservationError
 from dgn_ros.core.matching import MutualNearestNeighbourMatcher, match_degree
@@ -562,10 +563,12 @@ def test_no_look_before_done_without_the_steps_for_it(ekg, monkeypatch):
 
 def test_a_correlated_object_behind_a_long_wall_is_not_toured_to(ekg):
     """planning.max_detour_ratio: a bed 2 m away behind a wall whose only gap is 8 m off is
-    a 17 m drive; that sub-target is given up like an unreachable one. An instance of the
-    goal's category is driven to all the same."""
-    def step(category, **over):
+    a 17 m drive; that sub-target is given up like an unreachable one. The goal (here a
+    category-only goal: every pillow is it) is driven to all the same."""
+    def step(category, goal=None, **over):
         nav = _room_navigator(ekg, **{"navigator.scan_at_start": False, **over})
+        if goal is not None:
+            nav.set_goal(goal)
         grid = OccupancyGrid(0.1, (-1.5, -1.5), (50, 110))      # x in [-1.5, 9.5], y in [-1.5, 3.5]
         xs, ys = np.meshgrid(np.arange(-1.45, 9.45, 0.05), np.arange(-1.45, 3.45, 0.05))
         grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
@@ -575,7 +578,10 @@ def test_a_correlated_object_behind_a_long_wall_is_not_toured_to(ekg):
         for _ in range(5):
             grid.mark_obstacles(np.array(walls))
         nav.grid = grid
-        nid, = nav.observe([ob(category, (0.0, 2.2, 0.4))], robot_pose_xyyaw=(0.0, 0.0, 0.0))
+        seen = ob(category, (0.0, 2.2, 0.4))
+        if goal is not None:    # colours unlike the goal image's
+            seen.appearance = np.array([0.0, 1.0], np.float32)
+        nid, = nav.observe([seen], robot_pose_xyyaw=(0.0, 0.0, 0.0))
         nav.step([], None, None, None, (0.0, 0.0, 0.0))
         return nav, nid
 
@@ -586,13 +592,27 @@ def test_a_correlated_object_behind_a_long_wall_is_not_toured_to(ekg):
     assert nav._state.plan.decision.node_id == bed and nav._state.plan.length > 15.0
     nav, pillow = step("Pillow")
     assert pillow not in nav.excluded and nav._state.plan.decision.node_id == pillow
+    # planning.candidate_detour_ratio: a pillow not confirmed as the goal (the goal image's
+    # colours differ from the observation's) is given up too, but only as
+    # visited (not unreachable): the goal tests and the best guess still see it
+    unconfirmed = GoalDescription("Pillow", appearance=np.array([1.0, 0.0], np.float32))
+    for ratio in (0.0, 3.0, 10.0):
+        nav, pillow = step("Pillow", unconfirmed, **{"planning.candidate_detour_ratio": ratio})
+        plan = nav._state.plan
+        if ratio == 3.0:    # 17 m > 3 * 2.2 + 2
+            assert pillow not in nav.excluded and nav.ikg.node(pillow)["visited"]
+            assert plan is None or plan.decision.node_id != pillow
+            assert pillow in goal_match_degrees(nav._context((0.0, 0.0, 0.0)))
+        else:               # off, or 17 m < 10 * 2.2 + 2
+            assert plan.decision.node_id == pillow and not plan.decision.is_goal
 
 
 def test_the_whole_drive_to_a_correlated_object_is_bounded_not_each_replan(ekg):
     """planning.max_detour_ratio bounds the drive since the instance was first planned to:
     re-plans from farther round each pass the per-plan test on their own (dev-26-1: a pillow
     2.65 m off when chosen, 4 m driven, then a 6 m re-plan from 4.65 m away). A plan to
-    another target starts a new pursuit; the goal's category is never given up."""
+    another target starts a new pursuit; an unconfirmed instance of the goal's category only
+    at planning.candidate_detour_ratio."""
     from dgn_ros.core.decision import Decision
     from dgn_ros.core.navigator import PlannedPath
 
@@ -623,7 +643,13 @@ def test_the_whole_drive_to_a_correlated_object_is_bounded_not_each_replan(ekg):
     pillow, = nav.observe([ob("Pillow", (2.0, 0.5, 0.4))], robot_pose_xyyaw=here)
     nav._follow(plan(pillow, 2.0, (2.0, 0.5)), (0.0, 0.0, 0.0))
     nav._driven_m += 20.0
-    assert not nav._is_detour(plan(pillow, 3.0, (2.0, 0.5)), here)   # the goal's category
+    assert nav._is_detour(plan(pillow, 3.0, (2.0, 0.5)), here)       # 20 + 3 > 3 * 2 + 2
+    loose = _room_navigator(ekg, **{"navigator.scan_at_start": False,
+                                    "planning.candidate_detour_ratio": 0.0})
+    pillow, = loose.observe([ob("Pillow", (2.0, 0.5, 0.4))], robot_pose_xyyaw=here)
+    loose._follow(plan(pillow, 2.0, (2.0, 0.5)), (0.0, 0.0, 0.0))
+    loose._driven_m += 20.0
+    assert not loose._is_detour(plan(pillow, 3.0, (2.0, 0.5)), here)  # the goal's category
 
 
 def test_scan_at_start_finds_a_goal_behind_the_robot(ekg):
