@@ -244,7 +244,9 @@ class PlanningConfig:
     max_detour_ratio: float = field(default=3.0, metadata=value_range(0.0))
     #: The same bound for an instance of the goal's category not confirmed as the goal (0:
     #: none, it is driven to however far round). One given up this way is marked visited,
-    #: not unreachable: the goal tests and the best guess still consider it.
+    #: not unreachable: the goal tests and the best guess still consider it. Like one looked
+    #: at and not confirmed, it leaves the correlated objects beside it out of Eq. 5's
+    #: candidates (decision.rejected_goal_radius_m): they stand behind the same detour.
     candidate_detour_ratio: float = field(default=3.0, metadata=value_range(0.0))
     #: The cells the robot's centre has driven through are never blocked by the inflation
     #: (occupied cells stay blocked): the robot stood there, so it fits. Obstacle cells mapped
