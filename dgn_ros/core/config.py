@@ -193,12 +193,11 @@ class DecisionConfig:
     #: across a fully mapped room is a few pixels); 0: give up at once, as before.
     coverage_radius_m: float = field(default=1.5, metadata=value_range(0.0))
     #: With that search done and no goal-category instance left to take as the best guess
-    #: (none seen, or none reachable),
-    #: the search once more at this tighter radius before giving up: a goal hidden from
-    #: every place passed within ``coverage_radius_m`` (a television on the far side of a
-    #: wall, a ball on a dresser's shelf) is otherwise never seen, and the robot said Done
-    #: with most of its budget left (dev-C's dev-133-0 after 52 steps). 0, or not under
-    #: ``coverage_radius_m``: give up there.
+    #: (none seen, or none reachable), the search once more at this tighter radius before
+    #: giving up: a goal hidden from every place passed within ``coverage_radius_m`` (a
+    #: television on the far side of a wall, a ball on a dresser's shelf) is otherwise never
+    #: seen, and the robot said Done with most of its budget left (dev-C's dev-133-0 after 52
+    #: steps). 0, or not under ``coverage_radius_m``: give up there.
     coverage_final_radius_m: float = field(default=0.75, metadata=value_range(0.0))
     #: How "the nearest frontier" is measured: "straight" (line of sight, the default) or
     #: "driving" (along the free cells). Driving distance wastes fewer metres per success
