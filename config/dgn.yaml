@@ -72,8 +72,8 @@ planning:                         # Sec. III-C
   approach_radius_m: 0.8         # plan to a free cell this near an instance (the goal: a way 1 m shorter within success_radius_m wins)
   max_approach_radius_m: 2.0
   narrow_passage_radius_m: 0.1     # no frontier reachable: inflate by this instead until one is reached (a doorway narrowed shut); the goal's approach tries it too
-  max_detour_ratio: 3.0             # a sub-target (not the goal) farther to drive than this x the line + 2 m: given up; 0: off
-  candidate_detour_ratio: 3.0       # ... for an unconfirmed instance of the goal's category (marked visited, still guessable); 0: off
+  max_detour_ratio: 2.0             # a sub-target (not the goal) farther to drive than this x the line + 2 m: given up; 0: off
+  candidate_detour_ratio: 2.0       # ... for an unconfirmed instance of the goal's category (marked visited, still guessable); 0: off
   clear_travelled_path: true        # cells the robot drove through are never blocked by the inflation (occupied ones are)
   unknown_is_blocked: false
   move_step_m: 0.25

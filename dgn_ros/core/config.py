@@ -239,14 +239,16 @@ class PlanningConfig:
     #: A sub-target that is not the goal (a frontier, an object of another category) whose
     #: path is longer than this times the straight line (plus 2 m) is given up like an
     #: unreachable one: the walls A* could not see yet make it a tour of the house (0: off;
-    #: below 1 most sub-targets would be given up).
-    max_detour_ratio: float = field(default=3.0, metadata=value_range(0.0))
+    #: below 1 most sub-targets would be given up). 2 rather than 3 (with
+    #: candidate_detour_ratio): SPL 55.1 -> 56.2 on dev and 53.7 -> 53.9 on dev-C, one
+    #: success fewer in their 255 episodes (docs/results.md, stop 27).
+    max_detour_ratio: float = field(default=2.0, metadata=value_range(0.0))
     #: The same bound for an instance of the goal's category not confirmed as the goal (0:
     #: none, it is driven to however far round). One given up this way is marked visited,
     #: not unreachable: the goal tests and the best guess still consider it. Like one looked
     #: at and not confirmed, it leaves the correlated objects beside it out of Eq. 5's
     #: candidates (decision.rejected_goal_radius_m): they stand behind the same detour.
-    candidate_detour_ratio: float = field(default=3.0, metadata=value_range(0.0))
+    candidate_detour_ratio: float = field(default=2.0, metadata=value_range(0.0))
     #: The cells the robot's centre has driven through are never blocked by the inflation
     #: (occupied cells stay blocked): the robot stood there, so it fits. Obstacle cells mapped
     #: later beside a passage inflated it shut behind the robot: a path back through it was

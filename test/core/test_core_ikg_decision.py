@@ -616,7 +616,8 @@ def test_the_whole_drive_to_a_correlated_object_is_bounded_not_each_replan(ekg):
     from dgn_ros.core.decision import Decision
     from dgn_ros.core.navigator import PlannedPath
 
-    nav = _room_navigator(ekg, **{"navigator.scan_at_start": False})
+    ratios = {"planning.max_detour_ratio": 3.0, "planning.candidate_detour_ratio": 3.0}
+    nav = _room_navigator(ekg, **{"navigator.scan_at_start": False, **ratios})
     bed, = nav.observe([ob("Bed", (2.0, 0.0, 0.4))], robot_pose_xyyaw=(0.0, 0.0, 0.0))
 
     def plan(node, length, end=(2.0, 0.0)):
@@ -644,7 +645,7 @@ def test_the_whole_drive_to_a_correlated_object_is_bounded_not_each_replan(ekg):
     nav._follow(plan(pillow, 2.0, (2.0, 0.5)), (0.0, 0.0, 0.0))
     nav._driven_m += 20.0
     assert nav._is_detour(plan(pillow, 3.0, (2.0, 0.5)), here)       # 20 + 3 > 3 * 2 + 2
-    loose = _room_navigator(ekg, **{"navigator.scan_at_start": False,
+    loose = _room_navigator(ekg, **{"navigator.scan_at_start": False, **ratios,
                                     "planning.candidate_detour_ratio": 0.0})
     pillow, = loose.observe([ob("Pillow", (2.0, 0.5, 0.4))], robot_pose_xyyaw=here)
     loose._follow(plan(pillow, 2.0, (2.0, 0.5)), (0.0, 0.0, 0.0))
