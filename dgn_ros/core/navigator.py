@@ -117,6 +117,15 @@ _LOOK_BEFORE_DONE_RADIUS_M = 3.5
 #: node, 0.42 m from its side; the way round cost 1.5 m).
 REAPPROACH_MAX_STEPS = 2
 
+#: ... and when the goal image shows a small goal (its visible part spreads at most
+#: SMALL_GOAL_EXTENT_M), a way of up to this many metres: a small goal's node lies within a
+#: few tenths of a metre of all of it, so a robot beyond success_radius_m of the node is
+#: seldom within it of the goal, and a Done there fails (dev-C's dev-32-0: a teddy bear on a
+#: bed, the approach made at the narrow inflation ended 1.13 m from the node, 1.12 m from the
+#: bear; the way back in was 1.85 m).
+REAPPROACH_SMALL_GOAL_MAX_M = 3.0
+SMALL_GOAL_EXTENT_M = 0.5
+
 
 def _first_ring(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
                 radii: np.ndarray, res: float) -> tuple[list, float, float] | None:
@@ -797,7 +806,7 @@ class Navigator:
         re-plans once before saying Done (it used to say Done up to 2 m from small goals).
         So does a robot that reached the approach point's plan but stands beyond
         ``success_radius_m`` of the goal node, when the path from there is short
-        (``REAPPROACH_MAX_STEPS``): the moves of ``move_step_m`` end up to half a step off the
+        (:meth:`_reapproach_max_m`): the moves of ``move_step_m`` end up to half a step off the
         planned cell. The permission holds only where it was given
         (:meth:`_at_goal_approach`).
         """
@@ -827,12 +836,23 @@ class Navigator:
                     again = self.plan(pose, dataclasses.replace(
                         dec, target_xy=(float(pos[0]), float(pos[1]))))
                     near = again is None or not again.actions or \
-                        again.length > REAPPROACH_MAX_STEPS * self.cfg.planning.move_step_m + 1e-9
+                        again.length > self._reapproach_max_m() + 1e-9
                 if near or closest:
                     self._goal_approach_xy = (pose[0], pose[1])
                     self._goal_approach_node = dec.node_id
             else:
                 self.ikg.mark_visited(dec.node_id)
+
+    def _reapproach_max_m(self) -> float:
+        """The longest way the robot takes to approach the goal once more from beyond the
+        success radius (see :data:`REAPPROACH_MAX_STEPS`, :data:`REAPPROACH_SMALL_GOAL_MAX_M`):
+        the longer one only when the goal image's depth shows the goal small."""
+        short = REAPPROACH_MAX_STEPS * self.cfg.planning.move_step_m
+        scan = self._goal_scan
+        if scan is not None and scan.size > 0 and \
+                0.0 < scan.target_extent_m <= SMALL_GOAL_EXTENT_M:
+            return max(short, REAPPROACH_SMALL_GOAL_MAX_M)
+        return short
 
     def at_goal_approach(self) -> bool:
         """Whether the robot stood at the goal's approach point when it last stepped (it is

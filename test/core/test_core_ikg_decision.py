@@ -11,6 +11,7 @@ from dgn_ros.core.decision import (DecisionContext, FallbackChainRule, GoalDescr
                                    PriorityRule, g_dis, g_fre, g_target, goal_match_degrees,
                                    priority)
 from dgn_ros.core.features import external_features
+from dgn_ros.core.goal_geometry import GoalScan
 from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph, ObservationError
 from dgn_ros.core.matching import MutualNearestNeighbourMatcher, match_degree
 from dgn_ros.core import navigator as navigator_module
@@ -1137,20 +1138,28 @@ def test_the_navigator_gives_the_frontier_gain_its_camera_and_headings(ekg):
     assert off._context((-1.0, 0.0, 0.0)).unknown_in_view is None     # weight 0: not computed
 
 
-@pytest.mark.parametrize("max_steps", [2, 0])
-def test_a_robot_that_stops_short_of_the_goal_approaches_it_once_more(ekg, monkeypatch,
-                                                                       max_steps):
+@pytest.mark.parametrize("max_steps, goal_extent_m, again", [
+    (2, None, True), (0, None, False), (0, 1.6, False), (0, 0.3, True)])
+def test_a_robot_that_stops_short_of_the_goal_approaches_it_once_more(
+        ekg, monkeypatch, max_steps, goal_extent_m, again):
     """The robot's moves come up 15 % short (a real base does not drive its commanded
     0.25 m): at the end of the pillow's approach path it stands beyond the success radius,
     though the planned cell was within it. It must approach once more, not say Done there
     (in the simulator the moves of 0.25 m end off the planned 0.1 m cell: dev-C's dev-119-0
     said Done 1.06 m from the chair's node). Only a short way is taken: with
     ``REAPPROACH_MAX_STEPS`` 0 the robot says Done where it stands (a way round a large goal
-    it may already be within 1 m of)."""
+    it may already be within 1 m of), unless the goal image's depth shows the goal small
+    (``goal_extent_m``: its visible spread), when a way up to ``REAPPROACH_SMALL_GOAL_MAX_M``
+    is taken (dev-C's dev-32-0, a teddy bear: a Done 1.13 m from its node failed)."""
     monkeypatch.setattr(navigator_module, "REAPPROACH_MAX_STEPS", max_steps)
     pillow, same = (3.0, 0.0, 0.4), np.array([1.0, 0.0, 0.0, 0.0], np.float32)
     nav = Navigator(load_config(overrides={"navigator.scan_at_start": False}), ekg)
     nav.set_goal(GoalDescription("Pillow", appearance=same))
+    if goal_extent_m is not None:
+        # what the navigator lays flat from a goal image with depth on its first camera pose
+        # (this test has no camera): a wall behind the goal, the goal this wide
+        wall = np.stack([np.full(40, 2.0), np.linspace(-2.0, 2.0, 40)], axis=1)
+        nav._goal_scan = GoalScan(wall, np.zeros((0, 2)), np.array([1.0, 0.0]), goal_extent_m)
     nav.observe([], robot_pose_xyyaw=(0.0, 0.0, 0.0))
     pose, stood_beyond, done_at = (0.0, 0.0, 0.0), False, None
     for t in range(40):
@@ -1168,4 +1177,4 @@ def test_a_robot_that_stops_short_of_the_goal_approaches_it_once_more(ekg, monke
             # the last move of a path to a cell within the radius
             stood_beyond |= math.hypot(pose[0] - pillow[0], pose[1] - pillow[1]) > 1.0
     assert stood_beyond and done_at is not None
-    assert (done_at <= 1.0) == (max_steps > 0)
+    assert (done_at <= 1.0) == again
