@@ -846,7 +846,10 @@ class Navigator:
     def _reapproach_max_m(self) -> float:
         """The longest way the robot takes to approach the goal once more from beyond the
         success radius (see :data:`REAPPROACH_MAX_STEPS`, :data:`REAPPROACH_SMALL_GOAL_MAX_M`):
-        the longer one only when the goal image's depth shows the goal small."""
+        the longer one only when the goal image's depth shows the goal small. That is read off
+        the goal scan, which is made only with the place test on
+        (``decision.goal_geometry_margin`` > 0) and a goal image with depth; without it every
+        goal gets the short bound."""
         short = REAPPROACH_MAX_STEPS * self.cfg.planning.move_step_m
         scan = self._goal_scan
         if scan is not None and scan.size > 0 and \
