@@ -24,7 +24,8 @@ Both rules share the goal test and the exploration fallback:
 
 * the goal is *matched* by a goal-category node whose keypoints match the goal image
   (``goal_min_matches`` and ``goal_min_match_degree``), whose colour histogram resembles
-  the goal's (``goal_min_appearance``) and whose surroundings do (``goal_min_surround``), each
+  the goal's (``goal_min_appearance``) and whose surroundings do (``goal_min_surround``, or
+  ``goal_min_surround_sole`` for the one look-alike while it has no other), each
   test applied when both sides carry the feature; with the goal image's depth, a node whose
   place fits the goal image's layout ``goal_geometry_margin`` worse than another look-alike's
   (or worse than ``goal_geometry_min_fit``) is not confirmed (the place test,
@@ -104,6 +105,8 @@ class Decision:
     is_goal: bool = False
     reason: str = ""
     terms: dict[str, float] = field(default_factory=dict)
+    #: a goal node the goal tests confirmed (False for the best guess and for the rest)
+    confirmed: bool = False
 
 
 @dataclass
@@ -165,7 +168,11 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     (``goal_min_matches`` matches with a match degree of at least ``goal_min_match_degree``),
     appearance (colour-histogram similarity of at least ``goal_min_appearance``; 0 turns the
     test off) and surround (the same for the ring around the instance, ``goal_min_surround``:
-    tells copies of one asset in different rooms apart). The node is confirmed when every
+    tells copies of one asset in different rooms apart; the one look-alike - the one node
+    passing the keypoint and appearance tests, nodes left out as unreachable not counted -
+    needs only ``goal_min_surround_sole``: with no copy in sight the test guards only
+    against a copy unseen).
+    The node is confirmed when every
     applicable test passes - with none, a category-only goal, every goal-category node is. m
     is the mean of the applicable degrees (the keypoint match degree, the appearance and
     surround similarities), 0 with none. With the goal image's depth the place test
@@ -173,6 +180,7 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     """
     out: dict[int, tuple[float, bool]] = {}
     alike: list[int] = []   # nodes that pass every test but the surround's: copies of the goal
+    surrounds: dict[int, float] = {}
     goal = ctx.goal
     gd = goal.descriptors
     use_app = ctx.cfg.goal_min_appearance > 0 and goal.appearance.size > 0
@@ -199,8 +207,12 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
             if use_surround else None
         if sim is not None:
             degrees.append(sim)
+            surrounds[nid] = sim
             ok &= sim >= ctx.cfg.goal_min_surround
         out[nid] = (float(np.mean(degrees)) if degrees else 0.0, bool(ok))
+    sole = ctx.cfg.goal_min_surround_sole
+    if sole > 0 and len(alike) == 1 and surrounds.get(alike[0], -1.0) >= sole:
+        out[alike[0]] = (out[alike[0]][0], True)
     return _place_test(ctx, out, alike)
 
 
@@ -258,9 +270,9 @@ def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
     what = "goal matched" if matches[best][1] else "best unconfirmed goal candidate"
     at_approach = ctx.at_goal_approach and ctx.goal_approach_node in (None, best)
     if d <= ctx.cfg.success_radius_m or at_approach:
-        return Decision("done", best, xy, is_goal=True,
+        return Decision("done", best, xy, is_goal=True, confirmed=matches[best][1],
                         reason=f"{what} (m={matches[best][0]:.2f}) at {d:.2f} m")
-    return Decision("instance", best, xy, is_goal=True,
+    return Decision("instance", best, xy, is_goal=True, confirmed=matches[best][1],
                     reason=f"{what} (m={matches[best][0]:.2f}), approaching")
 
 

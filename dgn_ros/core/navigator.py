@@ -26,7 +26,10 @@ tilt; each confirmed look-alike goal node's place is then scored against the map
 (``DecisionContext.goal_fit``, cached until the node moves or the map grows). Before the first
 Done of such a goal the robot turns through a full circle at it (``navigator.look_before_done``;
 this scan is not cut short by the goal in sight): a copy seen alone has nothing to be compared
-with, and the goal often stands beside it.
+with, and the goal often stands beside it. A goal node confirmed only because it is the one
+look-alike seen (``decision.goal_min_surround_sole``) gets the same look before its Done, with
+or without the place test, and does not cut a scan short: a second look-alike in view withdraws
+it.
 
 A doorway closed on the map at the robot's inflation (furniture beside it, the map's noise) is
 planned through at ``planning.narrow_passage_radius_m`` once no frontier is reachable, before
@@ -49,6 +52,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from dgn_ros.core.actions import apply_action, compile_actions, path_to_poses
+from dgn_ros.core.appearance import appearance_similarity
 from dgn_ros.core.astar import astar
 from dgn_ros.core.config import DGNConfig
 from dgn_ros.core.decision import (Decision, DecisionContext, DecisionRule, GoalDescription,
@@ -625,7 +629,7 @@ class Navigator:
         elif st.last_action in _MOVES:
             st.bumps = 0
         if st.scan_turns > 0:
-            if not st.scan_past_goal and self.goal_in_sight(pose) is not None:
+            if not st.scan_past_goal and self._goal_ends_scan(pose):
                 st.scan_turns = 0  # the goal is in sight: go for it
             else:
                 st.scan_turns -= 1
@@ -751,8 +755,8 @@ class Navigator:
         st = self._state
         # no fit function: no goal depth, the place test off (no goal scan is made), or a
         # goal image whose layout cannot tell places apart
-        if not self.cfg.navigator.look_before_done or self._looked_before_done or \
-                self._goal_fit_function() is None:
+        if not self.cfg.navigator.look_before_done or self._looked_before_done or (
+                self._goal_fit_function() is None and not self._sole_look_alike(decision)):
             return False
         if self.max_steps is not None and \
                 self.max_steps - self._state.steps <= self._full_circle_turns():
@@ -762,6 +766,27 @@ class Navigator:
         st.scan_turns, st.scan_action, st.scan_past_goal = \
             self._full_circle_turns() - 1, "RotateLeft", True
         return True
+
+    def _goal_ends_scan(self, pose: tuple[float, float, float]) -> bool:
+        """A scan is cut short by a goal in sight, unless the goal is confirmed only as the
+        one look-alike seen (:meth:`_sole_look_alike`): the rest of the scan may show another
+        (dev-C's dev-65-0: a copy of the goal bed confirmed at the start scan's first turn,
+        the goal bed beside it in view at the next)."""
+        goal = self.goal_in_sight(pose)
+        return goal is not None and not self._sole_look_alike(goal)
+
+    def _sole_look_alike(self, decision: Decision | None) -> bool:
+        """Whether ``decision`` is for a goal node confirmed by
+        ``decision.goal_min_surround_sole`` alone: its surround is below
+        ``goal_min_surround``. A best guess (not confirmed) is not."""
+        d = self.cfg.decision
+        if decision is None or not decision.confirmed or d.goal_min_surround_sole <= 0 or \
+                self.goal is None or self.goal.surround.size == 0 or \
+                decision.node_id not in self.ikg.graph:
+            return False
+        sim = appearance_similarity(self.goal.surround,
+                                    self.ikg.node(decision.node_id).get("surround", ()))
+        return sim is not None and sim < d.goal_min_surround
 
     def _full_circle_turns(self) -> int:
         return max(1, int(round(360.0 / self.cfg.planning.rotate_step_deg)))

@@ -547,6 +547,42 @@ def test_after_the_look_before_done_only_a_copy_nearby_is_gone_to(ekg):
     assert nav._state.plan is not None and nav._state.plan.decision.node_id == nid
 
 
+def test_the_one_look_alike_does_not_cut_a_scan_and_is_looked_round_before_done(ekg):
+    """decision.goal_min_surround_sole: a pillow with the goal's colours whose surround is
+    only half like the goal image's (0.5, under goal_min_surround's 0.6) is the goal while it
+    is the one look-alike seen. It does not cut the start scan short (dev-C's dev-65-0: a copy
+    of the goal bed confirmed at the scan's first turn, the goal bed in view at the next), and
+    before its Done the robot looks round for a second look-alike, with no place test (no
+    goal depth here). A pillow that passes the surround test does neither."""
+    from dgn_ros.core.appearance import HISTOGRAM_SIZE
+
+    red, green, blue = (np.zeros(HISTOGRAM_SIZE, np.float32) for _ in range(3))
+    red[0], green[50], blue[100] = 50, 50, 50
+    goal = GoalDescription("Pillow", appearance=red, surround=green)
+    for surround, sole in ((green * 0.25 + blue * 0.75, True), (green, False)):
+        pillow = ob("Pillow", (0.6, 0.0, 0.4))
+        pillow.appearance, pillow.surround = red, surround
+        nav = _room_navigator(ekg, **{"decision.goal_min_surround_sole": 0.45})  # scan on
+        nav.set_goal(goal)
+        turns = nav._state.scan_turns
+        nav.observe([pillow], robot_pose_xyyaw=(0.0, 0.0, 0.0))
+        assert nav.goal_in_sight((0.0, 0.0, 0.0)).confirmed    # the goal, either way
+        first = nav.step([], None, None, None, (0.0, 0.0, 0.0))
+        if sole:    # the scan goes on; at its end the look before Done, then the Done
+            assert first == "RotateLeft" and nav._state.scan_turns == turns - 1
+            nav._state.scan_turns = 0
+            assert nav.step([], None, None, None, (0.0, 0.0, 0.0)) == "RotateLeft"
+            assert nav._looked_before_done
+        else:       # the goal in sight cuts the scan short; no look without the place test
+            assert first == "Done" and not nav._looked_before_done
+    # the bar off: the half-alike pillow is no goal at all
+    nav = _room_navigator(ekg, **{"decision.goal_min_surround_sole": 0.0})
+    nav.set_goal(goal)
+    pillow.surround = green * 0.25 + blue * 0.75
+    nav.observe([pillow], robot_pose_xyyaw=(0.0, 0.0, 0.0))
+    assert nav.goal_in_sight((0.0, 0.0, 0.0)) is None
+
+
 def test_no_look_before_done_without_the_steps_for_it(ekg, monkeypatch):
     """The look before Done is four quarter turns and then the Done: with four steps or
     fewer left it would spend the budget and never say Done (dev-87-0 stood 0.8 m from the
