@@ -52,7 +52,7 @@ decision:                         # Sec. III-B
   goal_min_matches: 8
   goal_min_appearance: 0.3        # colour-histogram similarity (Bhattacharyya) for the goal; 0: off
   goal_min_surround: 0.6          # the same for the ring around it (tells copies of an asset apart); 0: off
-  goal_min_surround_sole: 0.0     # ... or this for the one look-alike while it has no other (a second withdraws it); 0: off (holdout lost with 0.45)
+  goal_min_surround_sole: 0.0     # ... or this for the one goal-category node while it is alone (a second withdraws it); 0: off (0.45 lost on holdout)
   guess_reserve_steps: 80         # this few steps left: take the best unconfirmed goal candidate; 0: off
   goal_geometry_margin: 0.1       # goal image depth: a node whose place fits its layout this much worse than another's is not the goal; 0: off
   goal_geometry_min_fit: -1.5     # ... and one whose place fits it worse than this, even alone; -1.5: off

@@ -158,13 +158,15 @@ class DecisionConfig:
     #: image's reach this (when both have one; 0: ignored). Copies of one asset look alike;
     #: their rooms and neighbours may not.
     goal_min_surround: float = field(default=0.6, metadata=value_range(0.0, 1.0))
-    #: ... or this, for the one look-alike (a goal-category node passing the keypoint and
-    #: appearance tests; unreachable nodes left out) when there is no other: the surround
-    #: test is there to tell copies of one asset apart, and with no copy in sight a true
-    #: goal whose ring was seen in other light (its surround 0.45-0.6 from the robot's
-    #: views) was left for a search of the whole house and taken as the best guess at its
-    #: end (dev-23-1: a toaster seen at step 3, Done at step 484). A second look-alike seen
-    #: later withdraws it. 0: off (``goal_min_surround`` for every node).
+    #: ... or this, for the one goal-category node while no other is in the IKG (nodes
+    #: left out as unreachable not counted): the surround test is there to tell copies of
+    #: one asset apart, and with no other instance in sight a true goal whose ring was seen
+    #: in other light (its surround 0.45-0.6 from the robot's views) was left for a search
+    #: of the whole house and taken as the best guess at its end (dev-23-1: a toaster seen
+    #: at step 3, Done at step 484). A second goal-category node seen later withdraws it.
+    #: 0: off (``goal_min_surround`` for every node), the default: 0.45 gained SPL on both
+    #: dev sets and lost SR and SPL on holdout, whose houses hold more copies (stop 29 in
+    #: ``docs/results.md``).
     goal_min_surround_sole: float = field(default=0.0, metadata=value_range(0.0, 1.0))
     #: With a step budget: once this few decisions are left, the best unconfirmed
     #: goal-category node is taken as the goal instead of exploring on (0: only when nothing

@@ -25,7 +25,7 @@ Both rules share the goal test and the exploration fallback:
 * the goal is *matched* by a goal-category node whose keypoints match the goal image
   (``goal_min_matches`` and ``goal_min_match_degree``), whose colour histogram resembles
   the goal's (``goal_min_appearance``) and whose surroundings do (``goal_min_surround``, or
-  ``goal_min_surround_sole`` for the one look-alike while it has no other), each
+  ``goal_min_surround_sole`` for the one goal-category node while it is alone), each
   test applied when both sides carry the feature; with the goal image's depth, a node whose
   place fits the goal image's layout ``goal_geometry_margin`` worse than another look-alike's
   (or worse than ``goal_geometry_min_fit``) is not confirmed (the place test,
@@ -168,9 +168,9 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     (``goal_min_matches`` matches with a match degree of at least ``goal_min_match_degree``),
     appearance (colour-histogram similarity of at least ``goal_min_appearance``; 0 turns the
     test off) and surround (the same for the ring around the instance, ``goal_min_surround``:
-    tells copies of one asset in different rooms apart; the one look-alike - the one node
-    passing the keypoint and appearance tests, nodes left out as unreachable not counted -
-    needs only ``goal_min_surround_sole``: with no copy in sight the test guards only
+    tells copies of one asset in different rooms apart; the one goal-category node - when
+    no other is in the IKG but those left out as unreachable - needs only
+    ``goal_min_surround_sole``: with no other instance in sight the test guards only
     against a copy unseen).
     The node is confirmed when every
     applicable test passes - with none, a category-only goal, every goal-category node is. m
@@ -211,7 +211,8 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
             ok &= sim >= ctx.cfg.goal_min_surround
         out[nid] = (float(np.mean(degrees)) if degrees else 0.0, bool(ok))
     sole = ctx.cfg.goal_min_surround_sole
-    if sole > 0 and len(alike) == 1 and surrounds.get(alike[0], -1.0) >= sole:
+    if sole > 0 and len(out) == 1 and len(alike) == 1 and \
+            surrounds.get(alike[0], -1.0) >= sole:
         out[alike[0]] = (out[alike[0]][0], True)
     return _place_test(ctx, out, alike)
 

@@ -27,9 +27,9 @@ tilt; each confirmed look-alike goal node's place is then scored against the map
 Done of such a goal the robot turns through a full circle at it (``navigator.look_before_done``;
 this scan is not cut short by the goal in sight): a copy seen alone has nothing to be compared
 with, and the goal often stands beside it. A goal node confirmed only because it is the one
-look-alike seen (``decision.goal_min_surround_sole``) gets the same look before its Done, with
-or without the place test, and does not cut a scan short: a second look-alike in view withdraws
-it.
+goal-category node seen (``decision.goal_min_surround_sole``) gets the same look before its
+Done, with or without the place test, and does not cut a scan short: a second instance in view
+withdraws it.
 
 A doorway closed on the map at the robot's inflation (furniture beside it, the map's noise) is
 planned through at ``planning.narrow_passage_radius_m`` once no frontier is reachable, before
@@ -756,7 +756,7 @@ class Navigator:
         # no fit function: no goal depth, the place test off (no goal scan is made), or a
         # goal image whose layout cannot tell places apart
         if not self.cfg.navigator.look_before_done or self._looked_before_done or (
-                self._goal_fit_function() is None and not self._sole_look_alike(decision)):
+                self._goal_fit_function() is None and not self._sole_instance(decision)):
             return False
         if self.max_steps is not None and \
                 self.max_steps - self._state.steps <= self._full_circle_turns():
@@ -769,13 +769,13 @@ class Navigator:
 
     def _goal_ends_scan(self, pose: tuple[float, float, float]) -> bool:
         """A scan is cut short by a goal in sight, unless the goal is confirmed only as the
-        one look-alike seen (:meth:`_sole_look_alike`): the rest of the scan may show another
-        (dev-C's dev-65-0: a copy of the goal bed confirmed at the start scan's first turn,
-        the goal bed beside it in view at the next)."""
+        one goal-category node seen (:meth:`_sole_instance`): the rest of the scan may show
+        another (dev-C's dev-65-0: a copy of the goal bed confirmed at the start scan's first
+        turn, the goal bed beside it in view at the next)."""
         goal = self.goal_in_sight(pose)
-        return goal is not None and not self._sole_look_alike(goal)
+        return goal is not None and not self._sole_instance(goal)
 
-    def _sole_look_alike(self, decision: Decision | None) -> bool:
+    def _sole_instance(self, decision: Decision | None) -> bool:
         """Whether ``decision`` is for a goal node confirmed by
         ``decision.goal_min_surround_sole`` alone: its surround is below
         ``goal_min_surround``. A best guess (not confirmed) is not."""

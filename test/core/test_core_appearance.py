@@ -177,7 +177,7 @@ def test_surround_tells_copies_of_one_asset_apart_and_is_kept_by_the_ikg(tmp_pat
         load_config(overrides={"decision.goal_min_surround": -0.1})
 
 
-def test_the_one_look_alike_passes_a_lower_surround_bar_until_a_second_is_seen():
+def test_the_one_goal_category_node_passes_a_lower_surround_bar_until_a_second_is_seen():
     red, other, green, blue = (np.zeros(HISTOGRAM_SIZE, np.float32) for _ in range(4))
     red[0], other[150], green[50], blue[100] = 50, 50, 50, 50
     half = green * 0.25 + blue * 0.75           # Bhattacharyya 0.5 with green
@@ -186,22 +186,21 @@ def test_the_one_look_alike_passes_a_lower_surround_bar_until_a_second_is_seen()
                                               appearance=red, surround=half)])
     goal = GoalDescription("Sofa", appearance=red, surround=green)
 
-    def matches(sole):
+    def matches(sole, excluded=()):
         cfg = DecisionConfig(goal_min_surround=0.6, goal_min_surround_sole=sole)
         return goal_match_degrees(DecisionContext(ikg, goal, lambda c: 0.5, (0.0, 0.0), None,
-                                                  cfg, MutualNearestNeighbourMatcher()))
+                                                  cfg, MutualNearestNeighbourMatcher(),
+                                                  excluded=frozenset(excluded)))
 
     assert appearance_similarity(green, half) == pytest.approx(0.5)
     assert matches(0.45)[0][1] and not matches(0.55)[0][1] and not matches(0.0)[0][1]
-    # another sofa that looks otherwise (fails the appearance test) is no copy: still the goal
+    # a second sofa, even one that looks otherwise (no copy): the lower bar no longer applies
     ikg.add_observations([InstanceObservation("Sofa", 1.0, (0, 0, 1, 1), np.array([6.0, 0, 0.4]),
                                               appearance=other, surround=blue)])
-    m = matches(0.45)
-    assert m[0][1] and not m[1][1]
-    # a second look-alike, whatever its surround: the one-look-alike bar no longer applies
-    ikg.add_observations([InstanceObservation("Sofa", 1.0, (0, 0, 1, 1), np.array([9.0, 0, 0.4]),
-                                              appearance=red, surround=blue)])
     assert not any(ok for _, ok in matches(0.45).values())
+    # ... unless it is left out as unreachable
+    m = matches(0.45, excluded=[1])
+    assert m[0][1] and 1 not in m
     with pytest.raises(Exception, match="goal_min_surround_sole"):
         load_config(overrides={"decision.goal_min_surround_sole": 1.5})
 
