@@ -171,11 +171,10 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     tells copies of one asset in different rooms apart; the one goal-category node - when
     no other is in the IKG but those left out as unreachable - needs only
     ``goal_min_surround_sole``: with no other instance in sight the test guards only
-    against a copy unseen).
-    The node is confirmed when every
-    applicable test passes - with none, a category-only goal, every goal-category node is. m
-    is the mean of the applicable degrees (the keypoint match degree, the appearance and
-    surround similarities), 0 with none. With the goal image's depth the place test
+    against a copy unseen). The node is confirmed when every applicable test passes - with
+    none, a category-only goal, every goal-category node is. m is the mean of the
+    applicable degrees (the keypoint match degree, the appearance and surround
+    similarities), 0 with none. With the goal image's depth the place test
     (:func:`_place_test`) may then withdraw a confirmation; it leaves m as it is.
     """
     out: dict[int, tuple[float, bool]] = {}

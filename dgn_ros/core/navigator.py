@@ -754,7 +754,8 @@ class Navigator:
         bed elsewhere (dev-28-0)."""
         st = self._state
         # no fit function: no goal depth, the place test off (no goal scan is made), or a
-        # goal image whose layout cannot tell places apart
+        # goal image whose layout cannot tell places apart; a goal confirmed only as the one
+        # goal-category node seen gets the look all the same (another may come into view)
         if not self.cfg.navigator.look_before_done or self._looked_before_done or (
                 self._goal_fit_function() is None and not self._sole_instance(decision)):
             return False
@@ -770,8 +771,9 @@ class Navigator:
     def _goal_ends_scan(self, pose: tuple[float, float, float]) -> bool:
         """A scan is cut short by a goal in sight, unless the goal is confirmed only as the
         one goal-category node seen (:meth:`_sole_instance`): the rest of the scan may show
-        another (dev-C's dev-65-0: a copy of the goal bed confirmed at the start scan's first
-        turn, the goal bed beside it in view at the next)."""
+        another (dev-C's dev-65-0 with stop 29's first version of the bar, which asked only
+        that no other node look alike: a copy of the goal bed confirmed at the start scan's
+        first turn, the goal bed beside it in view at the next)."""
         goal = self.goal_in_sight(pose)
         return goal is not None and not self._sole_instance(goal)
 
