@@ -550,8 +550,9 @@ def test_after_the_look_before_done_only_a_copy_nearby_is_gone_to(ekg):
 def test_the_one_goal_instance_seen_does_not_cut_a_scan_and_is_looked_round_before_done(ekg):
     """decision.goal_min_surround_sole: a pillow with the goal's colours whose surround is
     only half like the goal image's (0.5, under goal_min_surround's 0.6) is the goal while it
-    is the one pillow seen. It does not cut the start scan short (dev-C's dev-65-0: a copy of
-    the goal bed confirmed at the scan's first turn, the goal bed in view at the next), and
+    is the one pillow seen. It does not cut the start scan short (dev-C's dev-65-0 with the
+    bar's first version, which asked only that no other node look alike: a copy of the goal
+    bed confirmed at the scan's first turn, the goal bed in view at the next), and
     before its Done the robot looks round for a second pillow, with no place test (no goal
     depth here). A pillow that passes the surround test does neither."""
     from dgn_ros.core.appearance import HISTOGRAM_SIZE
