@@ -189,6 +189,21 @@ class DecisionConfig:
     #: image's, and its place fits no better at the right one.
     goal_geometry_max_goal_m: float = field(default=1.0, metadata=value_range(0.0,
                                                                               lo_open=True))
+    #: The context test, with the goal image's depth: a goal-category node is not confirmed
+    #: while less than this share of the goal image's other objects
+    #: (:class:`~dgn_ros.core.goal_geometry.GoalContextObject`, weighted by size) stand near
+    #: an IKG node of their category where the goal image shows them, with the goal on the
+    #: node, of those whose places the map has seen
+    #: (:func:`~dgn_ros.core.goal_geometry.context_share`): a sink whose goal image shows a
+    #: toilet beside it is not the kitchen's; 0: off.
+    goal_min_context: float = field(default=0.35, metadata=value_range(0.0, 1.0))
+    #: ... applied only when the goal image shows at least this many other objects within the
+    #: grid's range (with fewer, one missed detection decides), and, like the place test,
+    #: only to a goal spanning at most ``goal_geometry_max_goal_m``.
+    goal_context_min_objects: int = field(default=3, metadata=value_range(1))
+    #: ... "near": the Gaussian's sigma (metres) over the distance from where the goal image
+    #: puts an object to the nearest node of its category.
+    goal_context_sigma_m: float = field(default=0.5, metadata=value_range(0.0, lo_open=True))
     #: Frontier cells this close to an exploration target the robot reached (or gave up from
     #: nearby, ``navigator.retry_given_up_beyond_m``) are not explored again. (An instance is
     #: visited when the robot reaches its approach point.)

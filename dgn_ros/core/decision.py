@@ -30,7 +30,9 @@ Both rules share the goal test and the exploration fallback:
   place fits the goal image's layout ``goal_geometry_margin`` worse than another look-alike's
   (or worse than ``goal_geometry_min_fit``) is not confirmed (the place test,
   :mod:`dgn_ros.core.goal_geometry`: copies of one asset round one table), and of several
-  confirmed the best-fitting is the goal;
+  confirmed the best-fitting is the goal; nor is one round which less than
+  ``goal_min_context`` of the goal image's other objects stand where it shows them (the
+  context test);
   with neither (a category-only goal) any goal-category node matches. A matched goal always
   wins; the decision is ``done`` once the robot is within ``success_radius_m`` of it (or the
   navigator reports it stands at its approach point). Unmatched goal-category nodes stay
@@ -151,6 +153,11 @@ class DecisionContext:
     #: (:func:`~dgn_ros.core.goal_geometry.scan_fit`); None: no goal depth, or a goal image
     #: whose layout is too small to tell places apart
     goal_fit: Callable[[int], float] | None = None
+    #: node id -> the share of the goal image's other objects found round that node where the
+    #: goal image shows them (:func:`~dgn_ros.core.goal_geometry.context_share`; None: not
+    #: judged, the map has not seen where they would stand); None: the context test is off
+    #: or cannot run
+    goal_context: Callable[[int], float | None] | None = None
 
 
 @runtime_checkable
@@ -175,7 +182,8 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     none, a category-only goal, every goal-category node is. m is the mean of the
     applicable degrees (the keypoint match degree, the appearance and surround
     similarities), 0 with none. With the goal image's depth the place test
-    (:func:`_place_test`) may then withdraw a confirmation; it leaves m as it is.
+    (:func:`_place_test`) and the context test (:func:`_context_test`) may then withdraw a
+    confirmation; they leave m as they are.
     """
     out: dict[int, tuple[float, bool]] = {}
     alike: list[int] = []   # nodes that pass every test but the surround's: copies of the goal
@@ -213,7 +221,30 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     if sole > 0 and len(out) == 1 and len(alike) == 1 and \
             surrounds.get(alike[0], -1.0) >= sole:
         out[alike[0]] = (out[alike[0]][0], True)
-    return _place_test(ctx, out, alike)
+    return _context_test(ctx, _place_test(ctx, out, alike))
+
+
+def _context_test(ctx: DecisionContext, out: dict[int, tuple[float, bool]]
+                  ) -> dict[int, tuple[float, bool]]:
+    """Unconfirm a confirmed goal node round which less than ``goal_min_context`` of the goal
+    image's other objects stand where the goal image shows them, of those whose places the
+    map has seen (:func:`~dgn_ros.core.goal_geometry.context_share`): the goal is the one
+    instance of its category with that company. A sink whose goal image shows a toilet
+    beside it is not the kitchen's, even when the kitchen's is the only sink seen so far,
+    which the place test cannot judge (it compares look-alikes); dev's dev-9-0 was that
+    Done, and dev-C's dev-35-0 and dev-60-0 were Dones at a chair round another table. A
+    node whose company's places the map has not seen yet is not judged (share None), so a
+    goal seen from afar is still approached as confirmed. m is left as it is: the best guess
+    at the end of the budget is still the best match."""
+    if ctx.goal_context is None or ctx.cfg.goal_min_context <= 0:
+        return out
+    result = {}
+    for nid, (m, ok) in out.items():
+        if ok:
+            share = ctx.goal_context(nid)
+            ok = share is None or share >= ctx.cfg.goal_min_context
+        result[nid] = (m, ok)
+    return result
 
 
 def _place_test(ctx: DecisionContext, out: dict[int, tuple[float, bool]], alike: list[int]

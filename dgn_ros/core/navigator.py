@@ -58,7 +58,8 @@ from dgn_ros.core.config import DGNConfig
 from dgn_ros.core.decision import (Decision, DecisionContext, DecisionRule, GoalDescription,
                                    make_rule, preempting_goal)
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
-from dgn_ros.core.goal_geometry import GoalScan, MapLayers, goal_scan, scan_fit
+from dgn_ros.core.goal_geometry import (GoalScan, MapLayers, context_anchors, context_share,
+                                        goal_scan, scan_fit)
 from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph
 from dgn_ros.core.matching import KeypointMatcher, MutualNearestNeighbourMatcher
 from dgn_ros.core.observation import InstanceObservation
@@ -192,6 +193,7 @@ class Navigator:
         self._goal_scan: GoalScan | None = None
         self._map_layers: MapLayers | None = None
         self._goal_fits: dict[int, tuple[float, int, tuple[float, float]]] = {}  # fit, known, xy
+        self._goal_context_shares: dict[int, tuple[tuple, float | None]] = {}   # key, share
         self._episode += 1
         rng = np.random.default_rng([self.cfg.decision.random_seed, self._episode])
         self._random_prior = dict(zip(self.ekg.categories, rng.random(len(self.ekg.categories))))
@@ -223,6 +225,7 @@ class Navigator:
                                     goal.surround, goal.geometry)
         self._goal_scan = None
         self._goal_fits = {}
+        self._goal_context_shares = {}
         self._state = _StepState()
         self._pursuit = None
         self._goal_approach_xy = None
@@ -293,8 +296,9 @@ class Navigator:
         """Lay the goal image flat once, with this camera's mount (height, tilt): the goal
         image is assumed taken by this camera."""
         goal = self.goal
+        cfg = self.cfg.decision
         if goal is None or goal.geometry is None or self._goal_scan is not None or \
-                self.cfg.decision.goal_geometry_margin <= 0:
+                (cfg.goal_geometry_margin <= 0 and cfg.goal_min_context <= 0):
             return
         c, s = math.cos(-robot_yaw), math.sin(-robot_yaw)
         R_mount = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ T_map_camera[:3, :3]
@@ -328,6 +332,42 @@ class Navigator:
             return value
 
         return fit
+
+    def _goal_context_function(self) -> Callable[[int], float | None] | None:
+        """node id -> :func:`context_share` of the goal image's other objects round it, for
+        the context test (``decision.goal_min_context``); None when the test is off, the goal
+        image shows fewer than ``goal_context_min_objects`` other objects, or the goal spans
+        more than ``goal_geometry_max_goal_m`` in it (a bed's node is not where the goal
+        image's part of it is, so its company is not where the image shows it). The map's
+        observed cells say where the robot has looked. A share is kept until the node or one
+        of its anchors (the IKG nodes of the categories the goal image shows) moves, a node
+        joins, or the map changes."""
+        scan, cfg = self._goal_scan, self.cfg.decision
+        if cfg.goal_min_context <= 0 or scan is None or \
+                len(scan.context_categories) < cfg.goal_context_min_objects or \
+                scan.target_extent_m > cfg.goal_geometry_max_goal_m:
+            return None
+        wanted = set(scan.context_categories)
+
+        def share(nid: int) -> float | None:
+            xy = tuple(float(v) for v in self.ikg.node(nid)["position"][:2])
+            anchors = context_anchors(scan, (
+                (data["category"], data["position"])
+                for other, data in self.ikg.graph.nodes(data=True)
+                if other != nid and data["category"] in wanted))
+            grid = self.grid
+            if grid is None:
+                return None     # nothing seen yet: nothing to judge by
+            key = (xy, anchors.xy.tobytes(), id(grid), grid.version)
+            kept = self._goal_context_shares.get(nid)
+            if kept is not None and kept[0] == key:
+                return kept[1]
+            value = context_share(scan, anchors, xy, grid.seen,
+                                  sigma_m=cfg.goal_context_sigma_m)
+            self._goal_context_shares[nid] = (key, value)
+            return value
+
+        return share
 
     # ---- decision + planning --------------------------------------------------------------
 
@@ -372,6 +412,7 @@ class Navigator:
                                unknown_in_view=self._most_unknown_in_view(robot_pose)
                                if self.cfg.decision.frontier_gain_weight_m > 0 else None,
                                goal_fit=self._goal_fit_function(),
+                               goal_context=self._goal_context_function(),
                                can_narrow=self._can_narrow())
 
     def _can_narrow(self) -> bool:

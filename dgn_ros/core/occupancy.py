@@ -176,6 +176,16 @@ class OccupancyGrid:
     def in_bounds(self, row: int, col: int) -> bool:
         return 0 <= row < self.shape[0] and 0 <= col < self.shape[1]
 
+    def seen(self, xy: np.ndarray) -> np.ndarray:
+        """Per map point ``(n, 2)``: whether its cell has been observed (free or occupied);
+        False off the grid."""
+        rc = self.world_to_cells(xy)
+        inside = (rc[:, 0] >= 0) & (rc[:, 0] < self.shape[0]) & (rc[:, 1] >= 0) & \
+            (rc[:, 1] < self.shape[1])
+        out = np.zeros(len(rc), bool)
+        out[inside] = self.observed[rc[inside, 0], rc[inside, 1]]
+        return out
+
     def ensure_contains(self, x_min: float, y_min: float, x_max: float, y_max: float) -> bool:
         """Grow the grid (keeping cell alignment) so the box fits; True when it grew."""
         res, m = self.resolution, self.cfg.grow_margin_m

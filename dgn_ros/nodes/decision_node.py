@@ -71,7 +71,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.decision import GoalDescription
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
-from dgn_ros.core.goal_geometry import GoalImageGeometry
+from dgn_ros.core.goal_geometry import GoalContextObject, GoalImageGeometry
 from dgn_ros.core.navigator import Navigator
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.nodes.diagnostics import NodeDiagnostics
@@ -204,6 +204,18 @@ def feedback_fields(navigator: Navigator) -> tuple[str, int, str, tuple[float, f
     if pos == (0.0, 0.0, 0.0) and dec.target_xy is not None:
         pos = (float(dec.target_xy[0]), float(dec.target_xy[1]), 0.0)
     return state, int(dec.node_id), category, pos
+
+
+def context_of(resp) -> tuple[tuple[str, tuple[float, ...]], ...]:
+    """The goal image's other objects from a DescribeGoalImage response: (category, box)
+    pairs. Raises FrameError when the boxes do not come four values per category."""
+    categories = list(resp.context_categories)
+    boxes = np.asarray(resp.context_boxes, np.float32)
+    if boxes.size != 4 * len(categories):
+        raise FrameError(f"describe_goal_image: {boxes.size} context box values for "
+                         f"{len(categories)} context categories (4 each)")
+    return tuple((c, tuple(float(v) for v in b))
+                 for c, b in zip(categories, boxes.reshape(-1, 4)) if c)
 
 
 class DecisionNode(Node):
@@ -373,9 +385,9 @@ class DecisionNode(Node):
         goal = goal_handle.request
         feedback = NavigateToImage.Feedback(step=0, state="describing_goal")
         goal_handle.publish_feedback(feedback)
-        category, keypoints, descriptors, appearance, surround, box, mask = \
+        category, keypoints, descriptors, appearance, surround, box, mask, context = \
             self.describe_goal(goal)
-        geometry = self.goal_geometry(goal, box, mask)
+        geometry = self.goal_geometry(goal, box, mask, context)
         self.reset_ikg()
         nav = Navigator(self.dgn_cfg, ExternalKnowledgeGraph.from_dict(self.ekg_dict))
         self.navigator = nav
@@ -393,7 +405,8 @@ class DecisionNode(Node):
         if geometry is not None:
             h, w = geometry.depth_m.shape
             self.get_logger().info(f"place test: goal depth {w}x{h}, goal "
-                                   f"{'mask' if geometry.mask is not None else 'box'}")
+                                   f"{'mask' if geometry.mask is not None else 'box'}, "
+                                   f"{len(geometry.context)} other objects")
         self.take_priors(nav)
         with self._cond:
             self._base_path = 0.0
@@ -460,8 +473,8 @@ class DecisionNode(Node):
 
     def describe_goal(self, goal) -> tuple:
         """(category, keypoints, descriptors, colour histogram, surround histogram, box of
-        the goal in the goal image or None, its mask as a sensor_msgs/Image or None) of the
-        goal image."""
+        the goal in the goal image or None, its mask as a sensor_msgs/Image or None, the goal
+        image's other objects as (category, box) pairs) of the goal image."""
         from dgn_interfaces.srv import DescribeGoalImage
 
         p = self.params
@@ -483,26 +496,34 @@ class DecisionNode(Node):
                                        f"(score {resp.score:.2f}, {len(kp)} keypoints, "
                                        f"{'a' if app.size else 'no'} colour histogram)")
                 box = tuple(float(v) for v in resp.bbox)
+                try:
+                    context = context_of(resp)
+                except FrameError as exc:   # the goal is still described; its company is not
+                    self.diag.problem(str(exc))
+                    self.get_logger().warning(f"{exc}; the context test is left out")
+                    context = ()
                 return (resp.category, kp, desc, app, sur, box if box[2] > box[0] else None,
-                        resp.mask if len(resp.mask.data) else None)
+                        resp.mask if len(resp.mask.data) else None, context)
             reason = ("describe_goal_image timed out" if resp is None
                       else f"describe_goal_image failed: {resp.message or 'no category'}")
         if not fallback:
             raise GoalAborted(f"{reason} and the parameter goal_category is empty")
         self.get_logger().warning(f"{reason}; using goal_category '{fallback}'")
         return (fallback, np.zeros((0, 2), np.float32), np.zeros((0, 0), np.float32),
-                np.zeros(0, np.float32), np.zeros(0, np.float32), None, None)
+                np.zeros(0, np.float32), np.zeros(0, np.float32), None, None, ())
 
     def goal_geometry(self, goal, box: tuple[float, ...] | None,
-                      mask_msg=None) -> GoalImageGeometry | None:
+                      mask_msg=None, context=()) -> GoalImageGeometry | None:
         """The goal image's depth, intrinsics and the goal's box (and mask, when
-        describe_goal_image gave one), for the place test
-        (``decision.goal_geometry_margin`` of the DGN config): None without a goal depth or a
-        box. The intrinsics are the goal's camera_info, else the robot camera's when it has
-        the goal image's size. A goal depth that cannot be used is reported and left out (the
-        goal is still searched for by its category and looks)."""
+        describe_goal_image gave one) and its other objects (``context``: (category, box)
+        pairs), for the place test and the context test (``decision.goal_geometry_margin``,
+        ``decision.goal_min_context`` of the DGN config): None without a goal depth or a box,
+        or with both tests off. The intrinsics are the goal's camera_info, else the robot
+        camera's when it has the goal image's size. A goal depth that cannot be used is
+        reported and left out (the goal is still searched for by its category and looks)."""
+        d = self.dgn_cfg.decision
         if box is None or not len(goal.goal_depth.data) or \
-                self.dgn_cfg.decision.goal_geometry_margin <= 0:
+                (d.goal_geometry_margin <= 0 and d.goal_min_context <= 0):
             return None
         try:
             depth = depth_to_metres(goal.goal_depth, "goal depth image", max_m=1e9)
@@ -512,7 +533,8 @@ class DecisionNode(Node):
             K = intrinsics_matrix(info, depth.shape[1], depth.shape[0], "goal camera_info")
             mask = None if mask_msg is None else \
                 image_to_array(mask_msg, ("mono8",), "goal mask") > 0
-            return GoalImageGeometry(depth, K, box, mask)
+            return GoalImageGeometry(depth, K, box, mask,
+                                     tuple(GoalContextObject(c, b) for c, b in context))
         except (FrameError, ValueError) as exc:
             self.diag.problem(f"goal depth unusable for the place test ({exc})")
             self.get_logger().warning(f"goal depth unusable for the place test: {exc}")

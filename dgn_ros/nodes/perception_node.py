@@ -18,9 +18,10 @@ frame is still processed, from its valid pixels only (counted as ``frames_with_i
 
 Serves ``describe_goal_image``; the request's optional aligned depth (16UC1 mm or 32FC1 m, the
 goal image's size) lets the goal choice prefer what is near and the object standing on a
-surface (dgn_ros/perception/goal.py). With the ground_truth backend the goal image is segmented with
-``sim/goal_instance_ids`` (latched by sim_node, same stamp as the goal image; a request image
-with a zero stamp takes the latest goal ids).
+surface (dgn_ros/perception/goal.py); the answer also names the goal image's other objects of
+the vocabulary and their boxes (the context test). With the ground_truth backend the goal image
+is segmented with ``sim/goal_instance_ids`` (latched by sim_node, same stamp as the goal image;
+a request image with a zero stamp takes the latest goal ids).
 
     ros2 run dgn_ros perception_node --ros-args -p detector_backend:=nanodet \\
         -r camera/camera/color/image_raw:=/camera/color/image_raw
@@ -413,6 +414,10 @@ class PerceptionNode(Node):
                 "f", np.ascontiguousarray(goal.appearance, np.float32).tobytes())
             response.surround = array.array(
                 "f", np.ascontiguousarray(goal.surround, np.float32).tobytes())
+            response.context_categories = [c for c, _ in goal.context]
+            response.context_boxes = array.array(
+                "f", np.asarray([d.box_xyxy for _, d in goal.context], np.float32
+                                ).reshape(-1).tobytes())
             mask = goal.detection.mask
             if mask is not None and mask.shape == rgb.shape[:2]:
                 response.mask = array_to_image(np.asarray(mask, bool).astype(np.uint8) * 255,

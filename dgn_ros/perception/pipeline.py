@@ -36,6 +36,8 @@ class GoalImageDescription:
     descriptors: np.ndarray
     appearance: np.ndarray
     surround: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    #: the goal image's other detections of the vocabulary: (category, detection)
+    context: list[tuple[str, Detection]] = field(default_factory=list)
 
 
 @dataclass
@@ -146,8 +148,9 @@ class InstancePerception:
         use; with the goal image's aligned depth in metres (``depth_m``, 0 or NaN where
         invalid) the rule also prefers what is within ``goal_max_depth_m`` and, of the
         detections the image faces, the object standing on the surface. Its keypoints are
-        those inside its box (mask); with no mapped detection the category and detection are
-        None, the keypoints are all of the image's and the histogram is empty. Raises
+        those inside its box (mask); the other mapped detections are its ``context``. With no
+        mapped detection the category and detection are None, the keypoints are all of the
+        image's and the histogram is empty. Raises
         ValueError for a depth image of another size than ``rgb``.
         """
         from dgn_ros.core.vocabulary import COCO_TO_THOR
@@ -177,11 +180,13 @@ class InstancePerception:
             return GoalImageDescription(None, None, points, desc, no_app)
         det, category = mapped[pick]
         app, sur = instance_histograms(rgb, det.mask, det.box_xyxy, self.config.appearance)
+        context = [(c, d) for i, (d, c) in enumerate(mapped) if i != pick]
         if kps is None:
             return GoalImageDescription(category, det, np.zeros((0, 2), np.float32),
-                                        np.zeros((0, 0), np.float32), app, sur)
+                                        np.zeros((0, 0), np.float32), app, sur, context)
         inside = kps.inside(det.box_xyxy, det.mask)
-        return GoalImageDescription(category, det, inside.points, inside.descriptors, app, sur)
+        return GoalImageDescription(category, det, inside.points, inside.descriptors, app, sur,
+                                    context)
 
     def describe_goal_image(self, rgb: np.ndarray, depth: np.ndarray | None = None
                             ) -> tuple[str | None, np.ndarray, np.ndarray]:

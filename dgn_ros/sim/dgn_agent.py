@@ -22,7 +22,7 @@ from dgn_ros.core.appearance import instance_histograms
 from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.decision import GoalDescription
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
-from dgn_ros.core.goal_geometry import GoalImageGeometry
+from dgn_ros.core.goal_geometry import GoalContextObject, GoalImageGeometry
 from dgn_ros.core.navigator import Navigator
 from dgn_ros.core.vocabulary import COCO_TO_THOR
 from dgn_ros.sim.episodes import Episode
@@ -56,6 +56,13 @@ def goal_detection(frame: Frame, perception, use_depth: bool = True) -> Detectio
     nothing qualifies (the agent then knows no goal: it is never told the episode's category).
     The depth rule's range is the perception config's ``goal_max_depth_m``.
     """
+    return goal_detections(frame, perception, use_depth)[0]
+
+
+def goal_detections(frame: Frame, perception, use_depth: bool = True
+                    ) -> tuple[Detection | None, list[Detection]]:
+    """The goal's detection (:func:`goal_detection`) and the goal image's other detections,
+    from one run of the perception (the noisy mode draws anew on each)."""
     from dgn_ros.perception.goal import GoalCandidate, choose_goal, detection_depth_m
 
     h, w = frame.rgb.shape[:2]
@@ -66,7 +73,9 @@ def goal_detection(frame: Frame, perception, use_depth: bool = True) -> Detectio
     pick = choose_goal(cands, w, h, preferred=COCO_TO_THOR.values(),
                        min_pixels=_MIN_GOAL_PIXELS,
                        max_depth_m=perception.config.goal_max_depth_m)
-    return None if pick is None else dets[pick]
+    if pick is None:
+        return None, dets
+    return dets[pick], dets[:pick] + dets[pick + 1:]
 
 
 def goal_category(frame: Frame, perception) -> str | None:
@@ -88,13 +97,14 @@ def goal_description(frame: Frame, perception, min_keypoints: int = 1,
     goal (it never falls back to the episode's true category, which would leak ground truth
     into the onnx and noisy modes).
     """
-    det = goal_detection(frame, perception, use_depth)
+    det, others = goal_detections(frame, perception, use_depth)
     if det is None:
         return None
     category = det.category
     appearance, surround = instance_histograms(frame.rgb, det.mask, det.bbox,
                                                perception.config.appearance)
-    geometry = GoalImageGeometry(frame.depth_m, frame.K, det.bbox, det.mask) \
+    context = tuple(GoalContextObject(d.category, d.bbox, d.mask) for d in others)
+    geometry = GoalImageGeometry(frame.depth_m, frame.K, det.bbox, det.mask, context) \
         if use_depth else None
     extractor = getattr(perception, "extractor", None)
     kps = keypoints_of(frame, det, extractor) if extractor is not None else None

@@ -9,7 +9,8 @@ import pytest
 from dgn_ros.core.config import DecisionConfig, GridConfig, load_config
 from dgn_ros.core.decision import (DecisionContext, GoalDescription, PriorityRule,
                                    goal_match_degrees)
-from dgn_ros.core.goal_geometry import GoalImageGeometry, GoalScan, MapLayers, goal_scan, scan_fit
+from dgn_ros.core.goal_geometry import (GoalContextObject, GoalImageGeometry, GoalScan, MapLayers,
+                                        context_anchors, context_share, goal_scan, scan_fit)
 from dgn_ros.core.ikg import InternalKnowledgeGraph
 from dgn_ros.core.matching import MutualNearestNeighbourMatcher
 from dgn_ros.core.observation import InstanceObservation
@@ -90,6 +91,121 @@ def test_scan_fit_finds_the_place_the_goal_image_was_taken():
     assert scan_fit(blank, scan, (6.0, 2.0)) == pytest.approx(0.0)
     assert scan_fit(layers, GoalScan(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(2)),
                     (6.0, 2.0)) == 0.0
+
+
+def _scan_with_a_sofa():
+    """The goal on the east wall, 2 m ahead, a sofa's box left of it in the goal image (about
+    1.24 m to the goal's left on the same wall) and a television's right of it."""
+    sofa = GoalContextObject("Sofa", (20, 30, 40, 50))
+    tv = GoalContextObject("Television", (120, 10, 140, 20))
+    speck = GoalContextObject("Cup", (0, 0, 1, 1), np.zeros((120, 160), bool))
+    geo = GoalImageGeometry(_wall_depth(2.0), K, (70, 30, 90, 50), context=(sofa, speck, tv))
+    return goal_scan(geo, LEVEL, 0.9, GridConfig())
+
+
+def test_goal_scan_places_the_goal_images_other_objects():
+    scan = _scan_with_a_sofa()
+    # the sofa lands 1.24 m left of the goal; the cup's empty mask leaves its box's central
+    # half, 4 pixels: too few to place it
+    assert scan.context_categories == ("Sofa", "Television")
+    assert scan.context_xy[0] - scan.target_xy == pytest.approx([0.0, 1.24], abs=0.05)
+    assert scan.context_xy[1] - scan.target_xy == pytest.approx([0.0, -1.24], abs=0.05)
+    # an object beyond the grid's range, or with no valid depth, is left out
+    depth = _wall_depth(2.0)
+    depth[30:51, 20:41] = 0.0
+    none = goal_scan(GoalImageGeometry(depth, K, (70, 30, 90, 50),
+                                       context=(GoalContextObject("Sofa", (20, 30, 40, 50)),)),
+                     LEVEL, 0.9, GridConfig())
+    assert none.context_categories == () and none.context_xy.shape == (0, 2)
+    far = goal_scan(GoalImageGeometry(_wall_depth(2.0), K, (70, 30, 90, 50),
+                                      context=(GoalContextObject("Sofa", (20, 30, 40, 50)),)),
+                    LEVEL, 0.9, GridConfig(max_range_m=1.5))
+    assert far is not None and far.context_categories == ()
+    with pytest.raises(ValueError, match="category"):
+        GoalContextObject("", (0, 0, 1, 1))
+    with pytest.raises(ValueError, match="box"):
+        GoalContextObject("Sofa", (0, 0, 1))
+    with pytest.raises(ValueError, match="GoalContextObject"):
+        GoalImageGeometry(_wall_depth(2.0), K, (70, 30, 90, 50), context=(("Sofa", (0, 0, 1, 1)),))
+
+
+def test_the_goal_images_other_objects_tell_two_places_apart():
+    """Two places on one wall fit the goal image's layout alike; the sofa beside one of them,
+    where the goal image shows it, tells which."""
+    grid = _room_map()
+    layers = MapLayers(grid)
+    scan = _scan_with_a_sofa()
+    nodes = [("Sofa", (6.0, 3.2, 0.4)), ("Chair", (1.0, 1.0, 0.5))]
+    anchors = context_anchors(scan, nodes)
+    assert list(anchors.index) == [0] and anchors.xy.tolist() == [[6.0, 3.2]]
+    here, there = (6.0, 2.0), (6.0, 1.0)
+    assert scan_fit(layers, scan, here) == pytest.approx(scan_fit(layers, scan, there), abs=0.2)
+    # the sofa is 1 of the 2 objects; the television is not in the IKG
+    assert context_share(scan, anchors, here) == pytest.approx(0.5, abs=0.05)
+    assert context_share(scan, anchors, there) < 0.1          # 2.2 m from where it should be
+    # the best heading: the goal image taken facing north, the sofa then west of the goal
+    turned = context_anchors(scan, [("Sofa", (4.8, 2.0, 0.4)), ("Television", (7.2, 2.0, 0.4))])
+    assert context_share(scan, turned, here) == pytest.approx(1.0, abs=0.05)
+    assert context_share(scan, context_anchors(scan, []), here) == 0.0
+    # with the map's observed cells: company missing where the map has not looked says
+    # nothing (None: no heading judged); where it has looked, it counts
+    assert grid.seen(np.array([[3.0, 2.0], [100.0, 2.0], [-1.0, -1.5]])).tolist() == \
+        [True, False, False]                                # free inside; off the grid
+    unseen = lambda xy: np.zeros(len(xy), bool)
+    assert context_share(scan, context_anchors(scan, []), here, unseen) is None
+    assert context_share(scan, context_anchors(scan, []), here, grid.seen) == 0.0
+    assert context_share(scan, anchors, there, grid.seen) < 0.35
+    # the sofa found, the television's place not looked at: the share of what was looked at
+    half_seen = lambda xy: xy[:, 1] > 2.0
+    assert context_share(scan, anchors, here, half_seen) == pytest.approx(1.0, abs=0.05)
+    # a small object counts in proportion to its size: a cup found beside the goal changes
+    # the share little, as missing it would (the robot often misses small things)
+    assert scan.context_weights.tolist() == pytest.approx([1.0, 1.0], abs=0.05)
+    cup_mask = np.zeros((120, 160), bool)
+    cup_mask[40:43, 100:103] = True                             # 3 x 3 pixels, 8 cm at 2 m
+    with_cup = goal_scan(GoalImageGeometry(
+        _wall_depth(2.0), K, (70, 30, 90, 50),
+        context=(GoalContextObject("Sofa", (20, 30, 40, 50)),
+                 GoalContextObject("Cup", (100, 40, 103, 43), cup_mask))), LEVEL, 0.9,
+        GridConfig())
+    assert with_cup.context_weights[1] < 0.25
+    cup_xy = tuple(with_cup.context_xy[1] - with_cup.target_xy + np.array(here))
+    assert context_share(with_cup, context_anchors(with_cup, [("Cup", cup_xy)]), here) < 0.2
+    assert context_share(with_cup, context_anchors(with_cup, nodes), here) > 0.8
+    alone = goal_scan(GoalImageGeometry(_wall_depth(2.0), K, (70, 30, 90, 50)), LEVEL, 0.9,
+                      GridConfig())
+    assert context_share(alone, context_anchors(alone, nodes), here) is None
+
+
+def _ctx_with_company(ikg, shares, min_context=0.35, **kw):
+    return DecisionContext(ikg, GoalDescription("Chair"), lambda c: 0.5, (0.0, 0.0), None,
+                           DecisionConfig(goal_min_context=min_context),
+                           MutualNearestNeighbourMatcher(),
+                           goal_context=None if shares is None else shares.__getitem__, **kw)
+
+
+def test_context_test_confirms_only_the_node_with_the_goal_images_company():
+    ikg = _two_copies()
+    ok = {n: ok for n, (_, ok) in goal_match_degrees(_ctx_with_company(ikg, {0: 0.2, 1: 0.7})
+                                                     ).items()}
+    assert ok == {0: False, 1: True}
+    d = PriorityRule().decide(_ctx_with_company(ikg, {0: 0.2, 1: 0.7}))
+    assert d.is_goal and d.confirmed and d.node_id == 1
+    # alone in the IKG a copy is refused too: the robot goes to look at it, unconfirmed
+    one = InternalKnowledgeGraph(["Chair", "DiningTable"])
+    one.add_observations([InstanceObservation("Chair", 1.0, (0, 0, 1, 1),
+                                              np.array((1.0, 0.0, 0.5)))])
+    d = PriorityRule().decide(_ctx_with_company(one, {0: 0.2}))
+    assert d.node_id == 0 and not d.confirmed
+    # no company in the goal image (None), the test off, or no share function: confirmed
+    for ctx in (_ctx_with_company(ikg, {0: None, 1: None}),
+                _ctx_with_company(ikg, {0: 0.2, 1: 0.2}, min_context=0.0),
+                _ctx_with_company(ikg, None)):
+        assert all(ok for _, ok in goal_match_degrees(ctx).values())
+    # the share leaves m as it is: the best guess at the end of the budget is still the best
+    assert {n: m for n, (m, _) in goal_match_degrees(_ctx_with_company(ikg, {0: 0.2, 1: 0.2})
+                                                     ).items()} == \
+        {n: m for n, (m, _) in goal_match_degrees(_ctx_with_company(ikg, None)).items()}
 
 
 def _two_copies():
@@ -176,4 +292,10 @@ def test_goal_geometry_keys_are_validated():
         load_config(overrides={"decision": {"goal_geometry_min_fit": 2.0}})
     with pytest.raises(ConfigError, match="goal_geometry_max_goal_m"):
         load_config(overrides={"decision": {"goal_geometry_max_goal_m": 0.0}})
+    with pytest.raises(ConfigError, match="goal_min_context"):
+        load_config(overrides={"decision": {"goal_min_context": 1.5}})
+    with pytest.raises(ConfigError, match="goal_context_min_objects"):
+        load_config(overrides={"decision": {"goal_context_min_objects": 0}})
+    with pytest.raises(ConfigError, match="goal_context_sigma_m"):
+        load_config(overrides={"decision": {"goal_context_sigma_m": 0.0}})
     assert math.isclose(load_config().decision.goal_geometry_margin, 0.1)

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import math
 
@@ -1215,3 +1216,50 @@ def test_a_robot_that_stops_short_of_the_goal_approaches_it_once_more(
             stood_beyond |= math.hypot(pose[0] - pillow[0], pose[1] - pillow[1]) > 1.0
     assert stood_beyond and done_at is not None
     assert (done_at <= 1.0) == again
+
+
+def test_the_navigator_takes_the_copy_with_the_goal_images_company(ekg):
+    """Two chairs of one asset; the goal image shows a sofa, a television and a floor lamp
+    round the goal chair. They stand round the farther chair, so once the map has seen round
+    both, with the context test (``decision.goal_min_context``) the nearer chair is not the
+    goal; without, it is (the nearer of two confirmed look-alikes). The shares are kept until
+    a node moves or joins, or the map changes."""
+    chairs = [(1.0, 0.0, 0.5), (3.0, 0.0, 0.5)]
+    company = [("Sofa", (3.0, 1.2, 0.4)), ("Television", (4.0, 0.0, 1.0)),
+               ("FloorLamp", (3.0, -1.0, 0.8))]
+    # the goal image laid flat: the goal 1 m ahead, its company round it
+    scan = GoalScan(np.stack([np.full(40, 2.5), np.linspace(-2.0, 2.0, 40)], axis=1),
+                    np.zeros((0, 2)), np.array([1.0, 0.0]), 0.4,
+                    ("Sofa", "Television", "FloorLamp"),
+                    np.array([[1.0, 1.2], [2.0, 0.0], [1.0, -1.0]]))
+    chosen = {}
+    for bar in (0.35, 0.0):
+        nav = _room_navigator(ekg, goal="Chair", **{"decision.goal_min_context": bar})
+        nav._goal_scan = scan
+        nav.observe([InstanceObservation("Chair", 0.9, (0, 0, 1, 1), np.array(p))
+                     for p in chairs] +
+                    [InstanceObservation(c, 0.9, (0, 0, 1, 1), np.array(p)) for c, p in company],
+                    robot_pose_xyyaw=(0.0, 0.0, 0.0))
+        if bar > 0:
+            # the map has not seen round the nearer chair: its missing company says nothing
+            d = nav.decide((0.0, 0.0, 0.0))
+            assert d.is_goal and d.confirmed and d.node_id == nav.ikg.nodes_of("Chair")[0]
+        nav.grid.mark_free(np.array([(x, y) for x in np.arange(-1.0, 5.0, 0.1)
+                                     for y in np.arange(-2.5, 2.5, 0.1)]))
+        d = nav.decide((0.0, 0.0, 0.0))
+        assert d.is_goal and d.confirmed
+        chosen[bar] = tuple(nav.ikg.node(d.node_id)["position"][:2])
+        if bar > 0:
+            share = nav._context((0.0, 0.0, 0.0)).goal_context
+            by_xy = {tuple(nav.ikg.node(n)["position"][:2]): n for n in nav.ikg.nodes_of("Chair")}
+            assert share(by_xy[(3.0, 0.0)]) == pytest.approx(1.0, abs=0.01)
+            assert share(by_xy[(1.0, 0.0)]) < 0.35
+            kept = dict(nav._goal_context_shares)
+            share(by_xy[(1.0, 0.0)])
+            assert nav._goal_context_shares == kept
+            # a goal spanning more than goal_geometry_max_goal_m (a bed): no context test
+            nav._goal_scan = dataclasses.replace(scan, target_extent_m=1.6)
+            assert nav._context((0.0, 0.0, 0.0)).goal_context is None
+        else:
+            assert nav._context((0.0, 0.0, 0.0)).goal_context is None     # off: not computed
+    assert chosen == {0.35: (3.0, 0.0), 0.0: (1.0, 0.0)}

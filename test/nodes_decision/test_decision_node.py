@@ -220,6 +220,23 @@ def test_goal_geometry_from_the_goal_message_and_its_bad_input():
     assert geo.mask.sum() == 4 and geo.box_xyxy == (3.0, 2.0, 5.0, 4.0)
     assert DecisionNode.goal_geometry(node, goal, (3.0, 2.0, 5.0, 4.0)).mask is None
     assert not problems
+    # the goal image's other objects, from describe_goal_image's answer
+    from dgn_interfaces.srv import DescribeGoalImage
+
+    from dgn_ros.nodes.decision_node import context_of
+    from dgn_ros.nodes.ros_conversions import FrameError
+
+    answer = DescribeGoalImage.Response(context_categories=["Sofa", "Television"],
+                                        context_boxes=[0.0, 1.0, 2.0, 3.0, 4.0, 1.0, 7.0, 5.0])
+    context = context_of(answer)
+    assert context == (("Sofa", (0.0, 1.0, 2.0, 3.0)), ("Television", (4.0, 1.0, 7.0, 5.0)))
+    geo = DecisionNode.goal_geometry(node, goal, (3.0, 2.0, 5.0, 4.0), None, context)
+    assert [(o.category, o.box_xyxy, o.mask) for o in geo.context] == \
+        [("Sofa", (0.0, 1.0, 2.0, 3.0), None), ("Television", (4.0, 1.0, 7.0, 5.0), None)]
+    assert context_of(DescribeGoalImage.Response()) == ()
+    answer.context_boxes = [0.0, 1.0, 2.0]
+    with pytest.raises(FrameError, match="3 context box values for 2 context categories"):
+        context_of(answer)
     # no box (the goal_category fallback) or no depth: no test, nothing to report
     assert DecisionNode.goal_geometry(node, goal, None) is None
     assert DecisionNode.goal_geometry(node, NavigateToImage.Goal(), (3.0, 2.0, 5.0, 4.0)) is None

@@ -123,9 +123,12 @@ def test_graph_success_rate_matches_in_process(in_process, procs, ros_env, clien
           "msg, graph goal category")
     for row in rows:
         print(*row, sep=", ")
-    # the goal's depth and mask reach the navigator's place test, as in the harness
-    assert len([ln for ln in graph.lines if "[decision_node]" in ln and
-                "place test: goal depth" in ln and "goal mask" in ln]) == len(rows)
+    # the goal's depth and mask reach the navigator's place test, as in the harness, and the
+    # goal image's other objects its context test
+    place = [ln for ln in graph.lines if "[decision_node]" in ln and
+             "place test: goal depth" in ln and "goal mask" in ln]
+    assert len(place) == len(rows)
+    assert any(" other objects" in ln and ", 0 other objects" not in ln for ln in place), place
     sr_in = sum(r[2] for r in rows)
     sr_graph = sum(r[4] for r in rows)
     assert abs(sr_in - sr_graph) <= 1, rows

@@ -93,6 +93,11 @@ def test_ground_truth_observations_from_sim_and_goal_description(ros_env, procs,
     assert len(ans.descriptors) == ans.descriptor_size * len(ans.keypoints) // 2
     assert len(ans.appearance) == HISTOGRAM_SIZE and sum(ans.appearance) >= 30
     assert len(ans.surround) == HISTOGRAM_SIZE and sum(ans.surround) > 0
+    # the goal image's other objects: one box of four values each, inside the image
+    assert len(ans.context_boxes) == 4 * len(ans.context_categories)
+    for k, category in enumerate(ans.context_categories):
+        bx0, by0, bx1, by1 = ans.context_boxes[4 * k:4 * k + 4]
+        assert category and 0 <= bx0 < bx1 <= WIDTH and 0 <= by0 < by1 <= HEIGHT
     # the goal's mask (ground-truth masks): inside its box, the goal image's size
     from dgn_ros.nodes.ros_conversions import image_to_array
     mask = image_to_array(ans.mask, ("mono8",), "goal mask") > 0

@@ -136,7 +136,11 @@ def test_the_goal_depth_picks_the_object_on_the_surface():
     rgb = np.full((120, 160, 3), 90, np.uint8)
     depth = np.where(seg == 2, 0.9, 0.6).astype(np.float32)
     assert perc.describe_goal(rgb).category == "DiningTable"
-    assert perc.describe_goal(rgb, depth).category == "Bowl"
+    bowl = perc.describe_goal(rgb, depth)
+    assert bowl.category == "Bowl"
+    # the table is the goal image's other object (the context test's input)
+    assert [(c, tuple(d.box_xyxy)) for c, d in bowl.context] == \
+        [("DiningTable", tuple(perc.describe_goal(rgb).detection.box_xyxy))]
     assert perc.describe_goal_image(rgb, depth)[0] == "Bowl"
     with pytest.raises(ValueError, match="goal depth is 80x60, the goal image 160x120"):
         perc.describe_goal(rgb, depth[::2, ::2])

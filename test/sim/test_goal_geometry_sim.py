@@ -78,3 +78,40 @@ def test_a_copy_seen_alone_is_not_the_goal_once_the_robot_looked_around(look, fo
     assert r.success is found, (r.final_distance, r.steps)
     if not found:
         assert r.steps <= 2 and r.final_distance > 1.0
+
+
+# the goal chair "a" before a sofa along the west wall, a copy "b" in the open
+COMPANY = rect_house(width=6.0, depth=4.0, objects=[
+    box_object("Test_Box_1", 1.5, 1.0, 0.5, oid="a"),
+    box_object("Test_Bar", 0.3, 1.25, 0.4, oid="sofa"),
+    box_object("Test_Box_1", 4.0, 3.0, 0.5, oid="b")])
+COMPANY_GOAL_POSE = (2.5, 1.0, math.pi)   # 1 m east of "a", facing it and the sofa behind it
+COMPANY_START = (3.0, 3.0, 0.0)            # 1 m west of the copy, facing it
+
+
+@pytest.mark.parametrize("min_context,found", [(0.35, True), (0.0, False)])
+def test_the_context_test_finds_the_chair_before_the_sofa(min_context, found):
+    """Two chairs of one asset, the place test off: the goal image shows the sofa behind the
+    goal chair, and only that chair has a sofa there (``decision.goal_min_context``). Without
+    the test the robot says Done at the nearer copy."""
+    with HouseSimulator(parse_house(COMPANY, 0, TEST_ASSETS),
+                        SimulatorConfig(width=320, height=240)) as sim:
+        per = GroundTruthPerception(sim.instances, PerceptionConfig())
+        goal = goal_description(sim.render_at(COMPANY_GOAL_POSE), per)
+        assert goal.category == "Chair"
+        assert [o.category for o in goal.geometry.context] == ["Sofa"]
+        assert goal.geometry.context[0].mask.any()
+        agent = DGNAgent(per, "dgn", 0.25, 90.0)
+        nav = agent.navigator
+        nav.cfg = dataclasses.replace(nav.cfg, decision=dataclasses.replace(
+            nav.cfg.decision, goal_min_surround=0.0, goal_geometry_margin=0.0,
+            goal_min_context=min_context, goal_context_min_objects=1))
+        target = next(i for i, info in sim.instances.items() if info.object_id == "a")
+        ep = Episode("company-0", "", 0, target, "a", "Chair", "Test_Box_1", [1.5, 1.0, 0.5],
+                     [[1.25, 0.75], [1.75, 0.75], [1.75, 1.25], [1.25, 1.25]],
+                     list(COMPANY_START), list(COMPANY_GOAL_POSE), 3.0, 1.0, 200, 0)
+        r = run_episode(sim, ep, agent, "dgn")
+    assert r.called_done and not r.error
+    assert r.success is found, (r.final_distance, r.steps)
+    if not found:
+        assert r.final_distance > 2.0
