@@ -48,12 +48,15 @@ class GoalContextObject:
     def __post_init__(self) -> None:
         if not isinstance(self.category, str) or not self.category:
             raise ValueError("a goal context object needs a category name")
-        if len(self.box_xyxy) != 4:
-            raise ValueError(f"goal context box must be (x_min, y_min, x_max, y_max), got "
-                             f"{self.box_xyxy}")
-        self.box_xyxy = tuple(float(v) for v in self.box_xyxy)
+        self.box_xyxy = _box(self.box_xyxy, "goal context box")
         if self.mask is not None:
             self.mask = np.asarray(self.mask, dtype=bool)
+
+
+def _box(box_xyxy, what: str) -> tuple[float, float, float, float]:
+    if len(box_xyxy) != 4:
+        raise ValueError(f"{what} must be (x_min, y_min, x_max, y_max), got {box_xyxy}")
+    return tuple(float(v) for v in box_xyxy)
 
 
 @dataclass
@@ -75,10 +78,7 @@ class GoalImageGeometry:
             raise ValueError(f"goal depth must be 2-D (H, W), got shape {self.depth_m.shape}")
         if self.K.shape != (3, 3) or not np.all(np.isfinite(self.K)) or self.K[0, 0] <= 0:
             raise ValueError(f"goal intrinsics must be a finite 3x3 K with fx > 0, got {self.K}")
-        if len(self.box_xyxy) != 4:
-            raise ValueError(f"goal box must be (x_min, y_min, x_max, y_max), got "
-                             f"{self.box_xyxy}")
-        self.box_xyxy = tuple(float(v) for v in self.box_xyxy)
+        self.box_xyxy = _box(self.box_xyxy, "goal box")
         if self.mask is not None:
             self.mask = np.asarray(self.mask, dtype=bool)
             if self.mask.shape != self.depth_m.shape:
