@@ -350,14 +350,14 @@ class Navigator:
         wanted = set(scan.context_categories)
 
         def share(nid: int) -> float | None:
+            grid = self.grid
+            if grid is None:
+                return None     # nothing seen yet: nothing to judge by
             xy = tuple(float(v) for v in self.ikg.node(nid)["position"][:2])
             anchors = context_anchors(scan, (
                 (data["category"], data["position"])
                 for other, data in self.ikg.graph.nodes(data=True)
                 if other != nid and data["category"] in wanted))
-            grid = self.grid
-            if grid is None:
-                return None     # nothing seen yet: nothing to judge by
             key = (xy, anchors.xy.tobytes(), id(grid), grid.version)
             kept = self._goal_context_shares.get(nid)
             if kept is not None and kept[0] == key:
