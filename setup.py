@@ -21,6 +21,7 @@ CONSOLE_SCRIPTS = [
     "dgn-fetch-models = dgn_ros.perception.models.fetch:main",
     "dgn-frames-to-bag = dgn_ros.tools.frames_to_bag:main",
     "dgn-eval = dgn_ros.sim.eval_cli:main",
+    "dgn-eval-compare = dgn_ros.sim.compare:main",
     "dgn-navigate = dgn_ros.tools.navigate:main",
     "dgn-demo = dgn_ros.tools.demo:main",
     "dgn-replay-eval = dgn_ros.tools.replay_eval:main",

@@ -22,6 +22,7 @@ import numpy as np
 
 from dgn_ros.core.atomic_io import write_bytes_atomic
 from dgn_ros.sim.agents import AgentContext, make_agent
+from dgn_ros.sim.compare import ci95_half_width
 from dgn_ros.sim.config import SimSuiteConfig
 from dgn_ros.sim.episodes import Episode, generate_house_episodes, success_region
 from dgn_ros.sim.house import AssetIndex, House, HouseError, load_houses
@@ -232,6 +233,11 @@ class AgentSummary:
     #: percent of episodes whose goal image was recognised as the target's category; None
     #: for agents that never look at the goal image (oracle, random)
     goal_recognised: float | None = None
+    #: half-widths of the 95 % intervals of success_rate and spl (percent points, normal
+    #: approximation): about 6 points each at 136 episodes and 4 at 339, so a change of a
+    #: point or two between runs says little (``dgn-eval-compare`` pairs their episodes)
+    success_rate_ci95: float = 0.0
+    spl_ci95: float = 0.0
 
 
 def summarise(results: list[EpisodeResult]) -> list[AgentSummary]:
@@ -251,7 +257,9 @@ def summarise(results: list[EpisodeResult]) -> list[AgentSummary]:
             goal_recognised=(100.0 * float(np.mean([r.goal_category == r.target_category
                                                     for r in rs]))
                              if any(r.goal_category or r.error.startswith("goal image")
-                                    for r in rs) else None)))
+                                    for r in rs) else None),
+            success_rate_ci95=ci95_half_width([100.0 * r.success for r in rs]),
+            spl_ci95=ci95_half_width([100.0 * r.spl for r in rs])))
     return out
 
 
@@ -265,21 +273,25 @@ def markdown_table(summaries: list[AgentSummary], skipped: list[str], header: di
         f"Episodes: {header.get('episodes', 0)} in {header.get('houses_used', 0)} houses; "
         f"skipped houses: {len(skipped)}; perception: {header.get('perception', '')}; "
         f"seed {header.get('seed', '')}; config {header.get('config_digest', '')}.", "",
-        "| Method | SR (%) | SPL (%) | Mean steps | Decision (ms/step) | Goal recognised (%) "
-        "| Episodes | Paper SR | Paper SPL |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| Method | SR (%) | SPL (%) | ± 95 % SR / SPL | Mean steps | Decision (ms/step) "
+        "| Goal recognised (%) | Episodes | Paper SR | Paper SPL |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for s in summaries:
         paper = PAPER_RESULTS.get(s.agent)
         psr, pspl = (f"{paper[0]:.1f}", f"{paper[1]:.1f}") if paper else ("–", "–")
         goal = "–" if s.goal_recognised is None else f"{s.goal_recognised:.1f}"
-        lines.append(f"| {s.agent} | {s.success_rate:.1f} | {s.spl:.1f} | {s.mean_steps:.1f} | "
+        lines.append(f"| {s.agent} | {s.success_rate:.1f} | {s.spl:.1f} | "
+                     f"{s.success_rate_ci95:.1f} / {s.spl_ci95:.1f} | {s.mean_steps:.1f} | "
                      f"{s.decision_ms:.3f} | {goal} | {s.episodes} | {psr} | {pspl} |")
     lines += ["", "Paper numbers: ProcTHOR-10K in AI2-THOR (Unity renderer, paper Tables II–III). "
               "Ours: MuJoCo boxes with synthetic textures — the renderer and the houses differ, "
               "so compare trends, not digits. The oracle row checks the harness (SPL must be "
               "≈ 100). Goal recognised: the goal image was described as the target's category "
-              "(an agent that recognised nothing ends its episode at once, unsuccessful)."]
+              "(an agent that recognised nothing ends its episode at once, unsuccessful). "
+              "± 95 %: half-widths of the normal-approximation intervals of SR and SPL; "
+              "compare two runs of the same episodes with `dgn-eval-compare`, which pairs "
+              "them."]
     if skipped:
         lines += ["", "## Skipped houses", ""] + [f"- {s.splitlines()[0]}" for s in skipped]
     return "\n".join(lines) + "\n"

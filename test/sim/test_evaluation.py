@@ -5,7 +5,7 @@ import cv2
 import pytest
 
 from dgn_ros.paths import data_dir
-from dgn_ros.sim import eval_cli
+from dgn_ros.sim import compare, eval_cli
 from dgn_ros.sim.config import SimulatorConfig, config_from_dict
 from dgn_ros.sim.evaluation import HouseJob, run_house, spl, summarise
 from dgn_ros.sim.perception import GroundTruthPerception, NoisyPerception, to_observations
@@ -75,7 +75,7 @@ def test_cli_writes_table_pictures_and_counts_bad_house(tmp_path, capsys):
                           "oracle,random", "--workers", "1", "--out", str(out), "--no-progress"])
     assert code == 0
     table = (out / "results.md").read_text()
-    assert "| oracle | 100.0 | 100.0 |" in table
+    assert "| oracle | 100.0 | 100.0 | 0.0 / 0.0 |" in table
     assert "skipped houses: 1" in table and "house 1" in table and "Nope_1" in table
     summary = json.loads((out / "summary.json").read_text())
     assert len(summary["skipped"]) == 1 and summary["episodes"] >= 1
@@ -83,6 +83,16 @@ def test_cli_writes_table_pictures_and_counts_bad_house(tmp_path, capsys):
     assert pngs and cv2.imread(str(pngs[0])) is not None
     per_ep = sorted((out / "results" / "oracle").glob("*.json"))
     assert len(per_ep) == summary["episodes"]
+    assert {"success_rate_ci95", "spl_ci95"} <= set(summary["summaries"][0])
+    # the two agents of one run, compared episode by episode: the oracle wins every episode
+    # the random walk failed
+    assert compare.main([str(out), str(out), "--agent", "random", "--agent-b", "oracle"]) == 0
+    printed = capsys.readouterr().out
+    random_failed = sum(not json.loads(p.read_text())["success"]
+                        for p in (out / "results" / "random").glob("*.json"))
+    assert random_failed >= 1
+    assert f"paired episodes: {summary['episodes']}" in printed
+    assert f"won by B ({random_failed})" in printed and "lost by B (0)" in printed
     # rerunning the saved episodes reproduces the numbers
     out2 = tmp_path / "out2"
     assert eval_cli.main(["--houses", str(houses), "--config", str(cfg), "--agents", "random",
