@@ -103,9 +103,12 @@ class Comparison:
 def _stats(rs: list[dict[str, Any]]) -> RunStats:
     succ = [100.0 * r["success"] for r in rs]
     spl = [100.0 * r["spl"] for r in rs]
+    # per step over all episodes, as dgn-eval's table gives it (episodes weighted by actions)
+    n = np.array([len(r["actions"]) for r in rs], dtype=np.float64)
+    ms = np.array([r["decision_ms"] for r in rs], dtype=np.float64)
     return RunStats(sr=float(np.mean(succ)), spl=float(np.mean(spl)),
                     mean_steps=float(np.mean([r["steps"] for r in rs])),
-                    decision_ms=float(np.mean([r["decision_ms"] for r in rs])),
+                    decision_ms=float((ms * n).sum() / max(1.0, n.sum())),
                     sr_ci95=ci95_half_width(succ), spl_ci95=ci95_half_width(spl))
 
 

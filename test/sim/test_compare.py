@@ -66,6 +66,17 @@ def test_pairing_narrows_the_interval_of_a_small_change():
     assert c.spl_diff_ci95 < c.a.spl_ci95 / 10
 
 
+def test_decision_time_is_per_step_over_all_episodes():
+    # as dgn-eval's table: an episode of three actions weighs three times one of one
+    a = {"e0": {"success": True, "spl": 1.0, "steps": 1, "shortest": 2.0,
+                "actions": ["Done"], "decision_ms": 1.0},
+         "e1": {"success": True, "spl": 1.0, "steps": 3, "shortest": 2.0,
+                "actions": ["MoveAhead", "MoveAhead", "Done"], "decision_ms": 4.0}}
+    c = cmp.compare(a, a)
+    assert c.a.decision_ms == pytest.approx((1.0 * 1 + 4.0 * 3) / 4)
+    assert c.a.mean_steps == pytest.approx(2.0)
+
+
 def test_other_episodes_under_one_id_are_refused():
     a = {"e0": {"success": True, "spl": 1.0, "steps": 9, "shortest": 2.0, "actions": [],
                 "decision_ms": 1.0}}
