@@ -48,10 +48,11 @@ def ci95_half_width(values: Sequence[float]) -> float:
 def load_results(folder: str | Path, agent: str) -> dict[str, dict[str, Any]]:
     """The per-episode results ``dgn-eval`` wrote under ``folder/results/<agent>/``, by
     episode id."""
-    where = Path(folder) / "results" / agent
+    results = Path(folder) / "results"
+    where = results / agent
     if not where.is_dir():
-        have = sorted(p.name for p in (Path(folder) / "results").glob("*") if p.is_dir()) \
-            if (Path(folder) / "results").is_dir() else []
+        have = sorted(p.name for p in results.iterdir() if p.is_dir()) \
+            if results.is_dir() else []
         raise CompareError(f"{folder}: no results of agent {agent!r}"
                            + (f" (it has: {', '.join(have)})" if have else
                               " (not a dgn-eval output folder)"))
