@@ -284,18 +284,10 @@ def test_done_at_one_copy_is_no_permission_for_another():
 def test_goal_geometry_keys_are_validated():
     from dgn_ros.core.config import ConfigError
 
-    with pytest.raises(ConfigError, match="goal_geometry_margin"):
-        load_config(overrides={"decision": {"goal_geometry_margin": -0.1}})
-    with pytest.raises(ConfigError, match="goal_geometry_min_cells"):
-        load_config(overrides={"decision": {"goal_geometry_min_cells": 0}})
-    with pytest.raises(ConfigError, match="goal_geometry_min_fit"):
-        load_config(overrides={"decision": {"goal_geometry_min_fit": 2.0}})
-    with pytest.raises(ConfigError, match="goal_geometry_max_goal_m"):
-        load_config(overrides={"decision": {"goal_geometry_max_goal_m": 0.0}})
-    with pytest.raises(ConfigError, match="goal_min_context"):
-        load_config(overrides={"decision": {"goal_min_context": 1.5}})
-    with pytest.raises(ConfigError, match="goal_context_min_objects"):
-        load_config(overrides={"decision": {"goal_context_min_objects": 0}})
-    with pytest.raises(ConfigError, match="goal_context_sigma_m"):
-        load_config(overrides={"decision": {"goal_context_sigma_m": 0.0}})
+    bad = {"goal_geometry_margin": -0.1, "goal_geometry_min_cells": 0,
+           "goal_geometry_min_fit": 2.0, "goal_geometry_max_goal_m": 0.0,
+           "goal_min_context": 1.5, "goal_context_min_objects": 0, "goal_context_sigma_m": 0.0}
+    for key, value in bad.items():
+        with pytest.raises(ConfigError, match=key):
+            load_config(overrides={"decision": {key: value}})
     assert math.isclose(load_config().decision.goal_geometry_margin, 0.1)
