@@ -5,7 +5,8 @@
 
 Writes into ``--out``: ``episodes.json`` (the episodes, reusable with ``--episodes-file`` so
 every agent runs the same ones), ``results/<agent>/<episode>.json`` per episode, ``results.md``
-(a table in the form of the paper's Tables II/III), ``summary.json`` and ``trajectories/*.png``
+(a table in the form of the paper's Tables II/III, and each agent's results by target category,
+:mod:`dgn_ros.sim.breakdown`), ``summary.json`` and ``trajectories/*.png``
 (Fig. 3-style pictures). A run is reproducible from its seed and config; bad houses are listed
 as skipped, never dropped silently.
 
@@ -30,6 +31,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from dgn_ros.sim.breakdown import breakdown_markdown, category_breakdown
 from dgn_ros.sim.config import (KEYPOINT_BACKENDS, PERCEPTION_MODES, SimConfigError,
                                 load_config, with_overrides)
 from dgn_ros.sim.episodes import (Episode, EpisodeError, load_episodes, save_episodes,
@@ -317,9 +319,13 @@ def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header:
     table_header = {**run_header, "episodes": len(episodes),
                     "houses_used": sum(1 for o in outcomes if not o.skipped),
                     "perception": config.evaluation.perception}
-    write_text_atomic(out / "results.md", markdown_table(summaries, skipped, table_header))
+    by_category = category_breakdown(results)
+    write_text_atomic(out / "results.md", markdown_table(summaries, skipped, table_header)
+                      + "\n" + breakdown_markdown(by_category))
     write_json_atomic(out / "summary.json", {
         "summaries": [dataclasses.asdict(s) for s in summaries], "skipped": skipped,
+        "by_category": {agent: [dataclasses.asdict(row) for row in rows]
+                        for agent, rows in by_category.items()},
         "episodes": len(episodes), "wall_s": wall_s, "agent_episodes_run": ran,
         "episodes_per_minute": (ran / wall_s * 60.0) if wall_s > 0 else 0.0,
         **run_header})

@@ -84,6 +84,12 @@ def test_cli_writes_table_pictures_and_counts_bad_house(tmp_path, capsys):
     per_ep = sorted((out / "results" / "oracle").glob("*.json"))
     assert len(per_ep) == summary["episodes"]
     assert {"success_rate_ci95", "spl_ci95"} <= set(summary["summaries"][0])
+    # the results by target category, below the main table and in the summary
+    assert "## By target category" in table and "### random" in table
+    walk = summary["by_category"]["random"]
+    assert sum(row["episodes"] for row in walk) == summary["episodes"]
+    random_spl = [s for s in summary["summaries"] if s["agent"] == "random"][0]["spl"]
+    assert sum(row["spl_lost_share"] for row in walk) == pytest.approx(100.0 - random_spl)
     # the two agents of one run, compared episode by episode: the oracle wins every episode
     # the random walk failed
     assert compare.main([str(out), str(out), "--agent", "random", "--agent-b", "oracle"]) == 0
