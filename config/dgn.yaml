@@ -69,6 +69,8 @@ decision:                         # Sec. III-B
   frontier_prior_weight_m: 0.0    # metres nearer per unit of summed P(c|goal) of instances by a frontier; 0: off
   frontier_prior_radius_m: 2.0    # ... those within this of the frontier cell
   frontier_gain_weight_m: 0.25    # metres nearer per 100 unknown cells a view from the frontier would show; 0: off
+  frontier_room_weight_m: 0.0     # metres nearer per unit of room affinity (log, when > 0: the goal's kind of room by the instances near the frontier); 0: off
+  frontier_room_radius_m: 2.0     # ... those within this of the frontier cell
   random_seed: 0
 
 planning:                         # Sec. III-C

@@ -240,6 +240,17 @@ class DecisionConfig:
     #: (``OccupancyGrid.unknown_in_view``): the doorway to an unknown room before the nook
     #: behind a sofa. 0: the plain nearest frontier.
     frontier_gain_weight_m: float = field(default=0.25, metadata=value_range(0.0))
+    #: The kind of room a frontier is in: a frontier counts as this many metres nearer per
+    #: unit of its room affinity (:mod:`dgn_ros.core.room_types`: the natural log of how much
+    #: likelier the goal's kind of room is there, judged by the room types of the IKG
+    #: instances within ``frontier_room_radius_m`` of it, than with nothing seen), when that
+    #: is positive: a kitchen's frontiers before a bedroom's for a fridge. Another kind of
+    #: room counts as nothing seen, not as farther: the doorway out of it stands beside its
+    #: objects too. Needs an EKG file with room-type counts (``dgn-build-ekg`` writes
+    #: them). 0: off; tried at stop 33 on dev-D and not adopted (1.5 m: +0.2 ± 1.3 SPL over
+    #: 409 episodes, paired; 3 m: +0.1 ± 1.8 over the first 258; docs/results.md).
+    frontier_room_weight_m: float = field(default=0.0, metadata=value_range(0.0))
+    frontier_room_radius_m: float = field(default=2.0, metadata=value_range(0.0, lo_open=True))
     #: Seed of the random prompts of the w/o-EKG ablation.
     random_seed: int = 0
 

@@ -158,6 +158,9 @@ class DecisionContext:
     #: judged, the map has not seen where they would stand); None: the context test is off
     #: or cannot run
     goal_context: Callable[[int], float | None] | None = None
+    #: (map x, y) -> the room affinity there (:mod:`dgn_ros.core.room_types`) of the IKG
+    #: instances within ``frontier_room_radius_m``; None: ``frontier_room_weight_m`` is off
+    room_affinity: Callable[[tuple[float, float]], float] | None = None
 
 
 @runtime_checkable
@@ -455,14 +458,21 @@ def explore_nearest_frontier(ctx: DecisionContext) -> Decision:
         at = (float(xy[i, 0]), float(xy[i, 1]))
         s = frontier_prior(ctx, at)
         gain = frontier_gain(ctx, at)
+        # a bonus only: the doorway out of a room of the wrong kind is beside that room's
+        # objects too (with a penalty dev-0-0's robot left the frontier 2.3 m away toward
+        # the bedroom for one 6.9 m away)
+        room = max(0.0, ctx.room_affinity(at)) if ctx.room_affinity is not None else 0.0
         cost = float(d[i]) - ctx.cfg.frontier_prior_weight_m * s \
-            - ctx.cfg.frontier_gain_weight_m * gain / 100.0
+            - ctx.cfg.frontier_gain_weight_m * gain / 100.0 \
+            - ctx.cfg.frontier_room_weight_m * room
         if cost < best_cost:
-            best_xy, best_cost, best_d, best_size, best_s, best_g = \
-                at, cost, float(d[i]), f.size, s, gain
+            best_xy, best_cost, best_d, best_size, best_s, best_g, best_r = \
+                at, cost, float(d[i]), f.size, s, gain, room
     prompt = f", prompt {best_s:.2f}" if ctx.cfg.frontier_prior_weight_m > 0 else ""
     if ctx.cfg.frontier_gain_weight_m > 0:
         prompt += f", {best_g} unknown cells in view"
+    if ctx.room_affinity is not None:
+        prompt += f", room affinity {best_r:+.2f}"
     return Decision("explore", None, best_xy, reason=f"nearest frontier ({best_size} cells, "
                                                      f"{best_d:.2f} m{prompt})")
 

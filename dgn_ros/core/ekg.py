@@ -25,7 +25,11 @@ File format (JSON, UTF-8), version 1::
      "matrix": [[N floats] * N],          # matrix[j][i] = P(categories[i] | categories[j])
      "source": {...},                      # where the prior came from (file, sha256, rooms)
      "parameters": {...},                  # the builder's parameters
-     "updates": {"count": int, "instance_counts": {category: int}}}   # online updates (III-A.4)
+     "updates": {"count": int, "instance_counts": {category: int}},   # online updates (III-A.4)
+     "room_types": {"types": [T names], "counts": [[T numbers] * N]}}  # optional, see below
+
+``room_types`` (optional; :mod:`dgn_ros.core.room_types`): how many instances of each category
+the source rooms hold per room type, for ``decision.frontier_room_weight_m``.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ from typing import TYPE_CHECKING, Any, Iterable, Mapping
 import numpy as np
 
 from dgn_ros.core.atomic_io import write_json_atomic
+from dgn_ros.core.room_types import RoomTypeFormatError, RoomTypePrior
 from dgn_ros.paths import config_dir
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -86,7 +91,8 @@ class ExternalKnowledgeGraph:
     def __init__(self, categories: Iterable[str], matrix: np.ndarray,
                  source: dict[str, Any] | None = None,
                  parameters: dict[str, Any] | None = None,
-                 updates: dict[str, Any] | None = None, *, where: str = "<memory>"):
+                 updates: dict[str, Any] | None = None, *, where: str = "<memory>",
+                 room_types: RoomTypePrior | None = None):
         cats = list(categories)
         matrix = np.array(matrix, dtype=np.float64)
         _validate(cats, matrix, where)
@@ -98,6 +104,8 @@ class ExternalKnowledgeGraph:
         upd = dict(updates or {})
         self.updates: dict[str, Any] = {"count": int(upd.get("count", 0)),
                                         "instance_counts": dict(upd.get("instance_counts", {}))}
+        #: the source rooms' instances per room type (None: a file built without them)
+        self.room_types: RoomTypePrior | None = room_types
 
     def __len__(self) -> int:
         return len(self.categories)
@@ -206,7 +214,7 @@ class ExternalKnowledgeGraph:
     # ---- files ------------------------------------------------------------------------------
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out = {
             "format": EKG_FORMAT,
             "version": EKG_VERSION,
             "categories": list(self.categories),
@@ -216,6 +224,9 @@ class ExternalKnowledgeGraph:
             "updates": {"count": self.updates["count"],
                         "instance_counts": dict(sorted(self.updates["instance_counts"].items()))},
         }
+        if self.room_types is not None:
+            out["room_types"] = self.room_types.to_dict(self.categories)
+        return out
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the graph atomically (temp file + fsync + rename); returns the path."""
@@ -269,8 +280,14 @@ class ExternalKnowledgeGraph:
         for key in ("source", "parameters", "updates"):
             if key in data and not isinstance(data[key], dict):
                 raise EKGFormatError(f"{where}: field {key!r} must be an object")
+        room_types = None
+        if "room_types" in data:
+            try:
+                room_types = RoomTypePrior.from_dict(data["room_types"], cats, where)
+            except RoomTypeFormatError as exc:
+                raise EKGFormatError(str(exc)) from exc
         return cls(cats, matrix, data.get("source"), data.get("parameters"),
-                   data.get("updates"), where=where)
+                   data.get("updates"), where=where, room_types=room_types)
 
 
 def _validate(cats: list[str], matrix: np.ndarray, where: str) -> None:

@@ -24,10 +24,14 @@ import numpy as np
 
 from dgn_ros.core.config import ConfigError, EKGConfig, load_config
 from dgn_ros.core.ekg import (EKGFormatError, ExternalKnowledgeGraph, normalise_columns_to_rows)
+from dgn_ros.core.room_types import RoomTypePrior, room_type_counts
 
 ROOM_KEYS = ("kitchens", "living_rooms", "bedrooms", "bathrooms")
 #: FloorPlan number of list index 0 for each room key (index i is FloorPlan{base + i + 1}).
 ROOM_BASES = {"kitchens": 0, "living_rooms": 200, "bedrooms": 300, "bathrooms": 400}
+#: each room key's room type, named as ProcTHOR's houses name their rooms' ``roomType``
+ROOM_TYPES = {"kitchens": "Kitchen", "living_rooms": "LivingRoom", "bedrooms": "Bedroom",
+              "bathrooms": "Bathroom"}
 
 
 class MetadataError(ValueError):
@@ -126,13 +130,16 @@ def build_ekg(metadata: dict[str, Any] | bytes | None = None, cfg: EKGConfig | N
         raise MetadataError("object metadata must be a JSON object with room lists")
     rooms: list[list[dict[str, Any]]] = []
     scenes: list[str] = []
+    types: list[str] = []
     for key in ROOM_KEYS:
         if key not in metadata:
             raise MetadataError(f"object metadata has no key {key!r}")
         for i, room in enumerate(metadata[key]):
             rooms.append(room)
             scenes.append(f"FloorPlan{ROOM_BASES[key] + i + 1}")
+            types.append(ROOM_TYPES[key])
     cats, psi, counts = relation_weights(rooms, cfg)
+    per_type = room_type_counts(rooms, types, cfg.exclude_types)
     matrix = normalise_columns_to_rows(psi, cfg.smoothing)
     src.update({"rooms": len(rooms), "room_keys": list(ROOM_KEYS),
                 "scenes": f"{scenes[0]}..{scenes[-1]}" if scenes else "",
@@ -144,7 +151,9 @@ def build_ekg(metadata: dict[str, Any] | bytes | None = None, cfg: EKGConfig | N
               "relation": "linear kernel 1 - gap/r on AABB gaps + receptacle bonus",
               "normalisation": "P(c_i|c_j) = (psi_ij + a) / sum_k (psi_kj + a); "
                                "matrix[j][i] = P(c_i|c_j)"}
-    return ExternalKnowledgeGraph(cats, matrix, src, params)
+    room_types = RoomTypePrior(tuple(ROOM_TYPES[k] for k in ROOM_KEYS),
+                               {c: per_type[c] for c in cats if c in per_type})
+    return ExternalKnowledgeGraph(cats, matrix, src, params, room_types=room_types)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

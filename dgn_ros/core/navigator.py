@@ -64,6 +64,7 @@ from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph
 from dgn_ros.core.matching import KeypointMatcher, MutualNearestNeighbourMatcher
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.occupancy import OccupancyGrid, path_distances, reachable_from
+from dgn_ros.core.room_types import affinity_from_posterior, posterior_from_log
 from dgn_ros.core.vocabulary import coco_to_thor
 
 
@@ -143,6 +144,16 @@ def _first_ring(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, in
     return None
 
 
+def check_ekg_for_config(config: DGNConfig, ekg: ExternalKnowledgeGraph,
+                         where: str = "the EKG") -> None:
+    """ValueError when ``config`` needs what ``ekg`` lacks: room-type counts for
+    ``decision.frontier_room_weight_m`` (an EKG file written before they were)."""
+    if config.decision.frontier_room_weight_m > 0 and ekg.room_types is None:
+        raise ValueError(f"decision.frontier_room_weight_m needs an EKG file with room-type "
+                         f"counts ('room_types'); {where} has none: rebuild it with "
+                         f"dgn-build-ekg, or set the weight to 0")
+
+
 class Navigator:
     """DGN on top of the core modules (see the module docstring)."""
 
@@ -154,6 +165,7 @@ class Navigator:
         self.rule = rule or make_rule(config.decision.rule)
         self.use_ekg = config.navigator.use_ekg
         self.use_ikg = config.navigator.use_ikg
+        check_ekg_for_config(config, ekg)
         self._episode = 0
         self.goal: GoalDescription | None = None
         self.max_steps: int | None = None
@@ -369,6 +381,45 @@ class Navigator:
 
         return share
 
+    def goal_room_types(self) -> np.ndarray | None:
+        """q(t), the goal's room type (:mod:`dgn_ros.core.room_types`): naive Bayes over the
+        goal category and the goal image's other objects (once the goal image is laid flat);
+        None without room-type counts."""
+        rt = self.ekg.room_types
+        if rt is None or self.goal is None:
+            return None
+        scan = self._goal_scan
+        return rt.posterior((self.goal.category,) +
+                            (scan.context_categories if scan is not None else ()))
+
+    def _room_affinity_function(self) -> Callable[[tuple[float, float]], float] | None:
+        """(x, y) -> the room affinity of the IKG instances within ``frontier_room_radius_m``
+        (0 with none); None when ``decision.frontier_room_weight_m`` is off or in the w/o-EKG
+        ablation (the room types are the EKG's knowledge)."""
+        cfg = self.cfg.decision
+        rt = self.ekg.room_types
+        if cfg.frontier_room_weight_m <= 0 or rt is None or not self.use_ekg:
+            return None
+        r = cfg.frontier_room_radius_m
+        made: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []   # on first use: most
+        # contexts (the goal-in-sight checks between decisions) never ask
+
+        def affinity(xy: tuple[float, float]) -> float:
+            if not made:
+                nodes = [(data["category"], data["position"])
+                         for _, data in self.ikg.graph.nodes(data=True)]
+                logs = np.array([rt.log_distribution(c) for c, _ in nodes]).reshape(
+                    len(nodes), len(rt.types))
+                at = np.array([[float(p[0]), float(p[1])] for _, p in nodes]).reshape(-1, 2)
+                made.append((self.goal_room_types(), logs, at))
+            q, logs, at = made[0]
+            near = np.hypot(at[:, 0] - xy[0], at[:, 1] - xy[1]) <= r
+            if q is None or not near.any():
+                return 0.0
+            return affinity_from_posterior(posterior_from_log(logs[near].sum(axis=0)), q)
+
+        return affinity
+
     # ---- decision + planning --------------------------------------------------------------
 
     def decide(self, robot_pose: Sequence[float]) -> Decision:
@@ -413,6 +464,7 @@ class Navigator:
                                if self.cfg.decision.frontier_gain_weight_m > 0 else None,
                                goal_fit=self._goal_fit_function(),
                                goal_context=self._goal_context_function(),
+                               room_affinity=self._room_affinity_function(),
                                can_narrow=self._can_narrow())
 
     def _can_narrow(self) -> bool:

@@ -72,7 +72,7 @@ from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.decision import GoalDescription
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
 from dgn_ros.core.goal_geometry import GoalContextObject, GoalImageGeometry
-from dgn_ros.core.navigator import Navigator
+from dgn_ros.core.navigator import Navigator, check_ekg_for_config
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.nodes.diagnostics import NodeDiagnostics
 from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
@@ -232,7 +232,9 @@ class DecisionNode(Node):
         p = self.params
         # validate the configuration now: a bad file is one error line at start-up
         self.dgn_cfg = self._make_config()
-        self.ekg_dict = ExternalKnowledgeGraph.load(p["ekg_file"] or None).to_dict()
+        ekg = ExternalKnowledgeGraph.load(p["ekg_file"] or None)
+        check_ekg_for_config(self.dgn_cfg, ekg, p["ekg_file"] or "the shipped EKG")
+        self.ekg_dict = ekg.to_dict()
         self.diag = NodeDiagnostics(self)
         self._DiscreteAction = DiscreteAction
         self._cond = threading.Condition()

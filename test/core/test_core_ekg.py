@@ -52,6 +52,8 @@ def test_rebuild_matches_shipped_file(shipped_ekg, cfg):
     rebuilt = build_ekg(cfg=cfg.ekg)
     assert rebuilt.categories == shipped_ekg.categories
     assert np.allclose(rebuilt.matrix, shipped_ekg.matrix)
+    assert rebuilt.room_types.to_dict(rebuilt.categories) == \
+        shipped_ekg.room_types.to_dict(shipped_ekg.categories)
 
 
 def test_paper_example_holds_on_real_pairs(shipped_ekg):
@@ -102,6 +104,12 @@ def test_save_load_identity(tmp_path, ekg):
     (lambda d: d["matrix"].pop(), "matrix"),
     (lambda d: d["categories"].__setitem__(1, d["categories"][0]), "categories"),
     (lambda d: d.pop("categories"), "categories"),
+    (lambda d: d.update(room_types=[1, 2]), "room_types"),
+    (lambda d: d["room_types"]["counts"].pop(), "room_types.counts"),
+    (lambda d: d["room_types"]["counts"][3].__setitem__(0, "many"), "room_types.counts"),
+    (lambda d: d["room_types"]["counts"][3].__setitem__(0, -1), "non-negative"),
+    (lambda d: d["room_types"].update(types=["Kitchen", "Kitchen", "Bedroom", "Bathroom"]),
+     "distinct"),
 ])
 def test_bad_files_are_refused(tmp_path, shipped_ekg, mutate, field):
     d = shipped_ekg.to_dict()

@@ -253,3 +253,31 @@ def test_goal_geometry_from_the_goal_message_and_its_bad_input():
     goal.goal_depth = array_to_image(np.zeros((6, 8, 3), np.uint8), "rgb8")
     assert DecisionNode.goal_geometry(node, goal, (3.0, 2.0, 5.0, 4.0)) is None
     assert "goal depth image" in problems[-1] and len(warnings) == len(problems) == 3
+
+
+def test_room_weight_with_an_ekg_file_lacking_room_types_stops_at_start(ros_env, tmp_path):
+    """decision.frontier_room_weight_m needs the EKG file's room-type counts: an EKG written
+    before them is refused at start-up, one error line naming the file, not at the first
+    goal."""
+    import json
+    import subprocess
+
+    from dgn_ros.core.ekg import ExternalKnowledgeGraph
+    from dgn_ros.paths import config_dir
+
+    old = ExternalKnowledgeGraph.load().to_dict()
+    old.pop("room_types")
+    ekg = tmp_path / "old-ekg.json"
+    ekg.write_text(json.dumps(old))
+    cfg = tmp_path / "dgn.yaml"
+    cfg.write_text((config_dir() / "dgn.yaml").read_text().replace(
+        "frontier_room_weight_m: 0.0", "frontier_room_weight_m: 1.5"))
+    out = subprocess.run([tool("decision_node"), "--ros-args", "-p", f"ekg_file:={ekg}",
+                          "-p", f"dgn_config:={cfg}"], env=ros_env, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    errors = [x for x in out.stderr.splitlines() if "error" in x]
+    assert len(errors) == 1 and errors[0].startswith(
+        "decision_node: error: decision.frontier_room_weight_m needs an EKG file with "
+        f"room-type counts ('room_types'); {ekg} has none"), out.stderr
+    assert "Traceback" not in out.stderr
