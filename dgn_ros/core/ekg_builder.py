@@ -139,7 +139,8 @@ def build_ekg(metadata: dict[str, Any] | bytes | None = None, cfg: EKGConfig | N
             scenes.append(f"FloorPlan{ROOM_BASES[key] + i + 1}")
             types.append(ROOM_TYPES[key])
     cats, psi, counts = relation_weights(rooms, cfg)
-    per_type = room_type_counts(rooms, types, cfg.exclude_types)
+    type_names = tuple(ROOM_TYPES[k] for k in ROOM_KEYS)
+    per_type = room_type_counts(rooms, types, type_names, cfg.exclude_types)
     matrix = normalise_columns_to_rows(psi, cfg.smoothing)
     src.update({"rooms": len(rooms), "room_keys": list(ROOM_KEYS),
                 "scenes": f"{scenes[0]}..{scenes[-1]}" if scenes else "",
@@ -151,8 +152,7 @@ def build_ekg(metadata: dict[str, Any] | bytes | None = None, cfg: EKGConfig | N
               "relation": "linear kernel 1 - gap/r on AABB gaps + receptacle bonus",
               "normalisation": "P(c_i|c_j) = (psi_ij + a) / sum_k (psi_kj + a); "
                                "matrix[j][i] = P(c_i|c_j)"}
-    room_types = RoomTypePrior(tuple(ROOM_TYPES[k] for k in ROOM_KEYS),
-                               {c: per_type[c] for c in cats if c in per_type})
+    room_types = RoomTypePrior(type_names, {c: per_type[c] for c in cats if c in per_type})
     return ExternalKnowledgeGraph(cats, matrix, src, params, room_types=room_types)
 
 

@@ -135,10 +135,9 @@ def affinity_from_posterior(place_types: np.ndarray, goal_types: np.ndarray) -> 
 
 
 def room_type_counts(rooms: Sequence[Sequence[Mapping[str, Any]]], room_types: Sequence[str],
-                     exclude: Iterable[str] = ()) -> dict[str, np.ndarray]:
-    """Instances of each ``objectType`` per room type, ``room_types[k]`` being the type of
-    ``rooms[k]``."""
-    types = sorted(set(room_types), key=list(room_types).index)
+                     types: Sequence[str], exclude: Iterable[str] = ()) -> dict[str, np.ndarray]:
+    """Instances of each ``objectType`` per room type (columns in ``types``' order),
+    ``room_types[k]`` being the type of ``rooms[k]``."""
     col = {t: i for i, t in enumerate(types)}
     skip = set(exclude)
     out: dict[str, np.ndarray] = {}

@@ -20,6 +20,7 @@ from dgn_ros.core.navigator import Navigator
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.occupancy import OccupancyGrid
 from dgn_ros.core.vocabulary import coco_to_thor
+from grid_helpers import corridor_grid
 
 CATS = ["Bed", "Chair", "Pillow", "Sofa", "Toilet"]
 
@@ -996,12 +997,7 @@ def test_frontiers_by_correlated_objects_are_preferred_when_weighted(shipped_ekg
     2.5 m away beside a toilet once their summed P is worth more than the metre between."""
     from dgn_ros.core.decision import explore_nearest_frontier, frontier_prior
 
-    grid = OccupancyGrid(0.1, (-4.0, -2.0), (40, 80))
-    xs, ys = np.meshgrid(np.arange(-2.95, 2.95, 0.05), np.arange(-0.95, 0.95, 0.05))
-    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
-    sides = np.array([(x, y) for x in np.arange(-2.95, 2.95, 0.05) for y in (-1.0, 1.0)])
-    for _ in range(5):
-        grid.mark_obstacles(sides)
+    grid = corridor_grid()
     ikg = InternalKnowledgeGraph(shipped_ekg.categories)
     ikg.add_observations([ob("Cabinet", (-2.5, 0.7, 0.4)), ob("Cabinet", (-2.5, -0.7, 0.4)),
                           ob("Toilet", (2.5, 0.7, 0.4))])

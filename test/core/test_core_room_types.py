@@ -14,9 +14,9 @@ from dgn_ros.core.ikg import InternalKnowledgeGraph
 from dgn_ros.core.matching import MutualNearestNeighbourMatcher
 from dgn_ros.core.navigator import Navigator
 from dgn_ros.core.observation import InstanceObservation
-from dgn_ros.core.occupancy import OccupancyGrid
 from dgn_ros.core.room_types import (AFFINITY_LIMIT, RoomTypeFormatError, RoomTypePrior,
                                      room_type_counts)
+from grid_helpers import corridor_grid
 
 TYPES = ("Kitchen", "LivingRoom", "Bedroom", "Bathroom")
 
@@ -68,9 +68,9 @@ def test_counts_round_trip_and_refusals():
 def test_room_type_counts_of_rooms():
     rooms = [[{"objectType": "Fridge"}, {"objectType": "Chair"}, {"objectType": "Floor"}],
              [{"objectType": "Bed"}, {"objectType": "Chair"}], [{"objectType": "Chair"}]]
-    counts = room_type_counts(rooms, ["Kitchen", "Bedroom", "Kitchen"], exclude=["Floor"])
+    counts = room_type_counts(rooms, ["Kitchen", "Bedroom", "Kitchen"], TYPES, exclude=["Floor"])
     assert set(counts) == {"Fridge", "Chair", "Bed"}
-    assert counts["Chair"].tolist() == [2, 1] and counts["Bed"].tolist() == [0, 1]
+    assert counts["Chair"].tolist() == [2, 0, 1, 0] and counts["Bed"].tolist() == [0, 0, 1, 0]
 
 
 def test_shipped_ekg_knows_where_things_stand(shipped_ekg):
@@ -92,12 +92,7 @@ def ob(cat, xyz):
 def corridor(shipped_ekg, objects):
     """A 6 m x 2 m corridor open at both ends, the robot at x = 0.5, the given objects
     (category, x, y) observed in it."""
-    grid = OccupancyGrid(0.1, (-4.0, -2.0), (40, 80))
-    xs, ys = np.meshgrid(np.arange(-2.95, 2.95, 0.05), np.arange(-0.95, 0.95, 0.05))
-    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
-    sides = np.array([(x, y) for x in np.arange(-2.95, 2.95, 0.05) for y in (-1.0, 1.0)])
-    for _ in range(5):
-        grid.mark_obstacles(sides)
+    grid = corridor_grid()
     ikg = InternalKnowledgeGraph(shipped_ekg.categories)
     ikg.add_observations([ob(c, (x, y, 0.4)) for c, x, y in objects])
     return grid, ikg
