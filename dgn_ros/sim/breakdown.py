@@ -2,8 +2,8 @@
 
 One SPL number hides which goals cost it. On dev-D (409 episodes) the chairs were 53 of the
 episodes and 7.6 of the 46.5 SPL points lost, 18 of their 19 failures a Done 1.05 to 2.7 m
-from the goal chair; the house plants lost 3.5 points with one failure, all in long searches:
-two different problems behind one number. ``dgn-eval`` writes this table below its main one.
+from the goal chair; the house plants lost 3.5 points with one failure, the rest in the
+successes' driving: two different problems behind one number. ``dgn-eval`` writes this table below its main one.
 
 Per agent and target category: episodes, SR, SPL, the failures split into a *wrong Done*
 (the agent said Done beyond the success distance), *out of steps* (the budget ran out) and
