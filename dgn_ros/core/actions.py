@@ -19,8 +19,9 @@ a 0.25 m lattice can get), or when the lattice would loop.
 
 from __future__ import annotations
 
+import heapq
 import math
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -166,6 +167,55 @@ def compile_actions(path_xy: np.ndarray | Sequence[Sequence[float]], pose: Seque
         actions.append(act)
         x, y, yaw = apply_action((x, y, yaw), act, move_step, rotate_step_deg)
     return actions
+
+
+def lattice_moves_within(pose: Sequence[float], target_xy: Sequence[float], radius: float,
+                         move_free: Callable[[tuple[float, float], tuple[float, float]], bool],
+                         move_step: float = 0.25, rotate_step_deg: float = 90.0,
+                         allow_strafe: bool = False, max_moves: int = 4) -> list[str] | None:
+    """The fewest discrete moves (then the fewest turns) that bring a robot at ``pose`` to a
+    place within ``radius`` of ``target_xy``, each move along a segment ``move_free`` accepts;
+    None when no place within ``max_moves`` moves is (``[]``: the robot is there already).
+
+    A path planned on a finer grid than the moves reach ends where the moves do, up to half a
+    step or more off its last cell; this searches the places the actions themselves reach,
+    so the result is exact in the action space (the robot stops where it was computed to).
+    A best-first search over (place, heading), the cost (moves, turns) compared in order."""
+    x0, y0, yaw0 = (float(v) for v in pose)
+    tx, ty = float(target_xy[0]), float(target_xy[1])
+    if math.hypot(tx - x0, ty - y0) <= radius:
+        return []
+    moves = ("MoveAhead", "MoveLeft", "MoveRight") if allow_strafe else ("MoveAhead",)
+    headings = max(1, round(360.0 / rotate_step_deg))
+
+    def key(x: float, y: float, k: int) -> tuple[int, int, int]:
+        return round(x / (move_step / 8)), round(y / (move_step / 8)), k % headings
+
+    # (moves, turns, tie-break, x, y, rotate steps from yaw0, actions)
+    heap = [(0, 0, 0, x0, y0, 0, ())]
+    best: dict[tuple[int, int, int], tuple[int, int]] = {key(x0, y0, 0): (0, 0)}
+    tie = 0
+    while heap:
+        n_moves, n_turns, _, x, y, k, acts = heapq.heappop(heap)
+        if math.hypot(tx - x, ty - y) <= radius:
+            return list(acts)
+        yaw = yaw0 + math.radians(rotate_step_deg) * k
+        options = [(m, *apply_action((x, y, yaw), m, move_step, rotate_step_deg)[:2], k)
+                   for m in moves if n_moves < max_moves]
+        if n_turns < headings:
+            options += [("RotateLeft", x, y, k + 1), ("RotateRight", x, y, k - 1)]
+        for act, nx_, ny_, nk in options:
+            is_move = act not in ("RotateLeft", "RotateRight")
+            if is_move and not move_free((x, y), (nx_, ny_)):
+                continue
+            cost = (n_moves + is_move, n_turns + (not is_move))
+            kk = key(nx_, ny_, nk)
+            if kk in best and best[kk] <= cost:
+                continue
+            best[kk] = cost
+            tie += 1
+            heapq.heappush(heap, (*cost, tie, nx_, ny_, nk, acts + (act,)))
+    return None
 
 
 def simplify_path(path_xy: np.ndarray) -> np.ndarray:

@@ -300,6 +300,11 @@ class PlanningConfig:
     allow_strafe: bool = True
     #: Upper bound on the actions compiled from one path.
     max_actions: int = field(default=400, metadata=value_range(1))
+    #: A Done permitted at the goal's approach point with the robot beyond
+    #: decision.success_radius_m of the goal node (the moves ended off the planned cell):
+    #: first up to this many moves, searched on the places the actions reach, to 0.1 m
+    #: inside that radius; back where they set off if one bumps (0: off; Navigator._goal_hop).
+    goal_hop_max_moves: int = field(default=0, metadata=value_range(0, 20))
 
 
 @dataclass

@@ -51,7 +51,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from dgn_ros.core.actions import apply_action, compile_actions, path_to_poses
+from dgn_ros.core.actions import (apply_action, compile_actions, lattice_moves_within,
+                                  path_to_poses)
 from dgn_ros.core.appearance import appearance_similarity
 from dgn_ros.core.astar import astar
 from dgn_ros.core.config import DGNConfig
@@ -87,7 +88,16 @@ class PlannedPath:
     decision: Decision
     goal_xy: tuple[float, float] = (0.0, 0.0)   # the reached cell (the approach point)
     inflation_m: float | None = None   # obstacles were inflated by this (None: the default)
+    #: the pose a goal hop (Navigator._goal_hop) set off from; None for every other plan
+    hop_from: tuple[float, float, float] | None = None
 
+
+#: goal hops (Navigator._goal_hop) tried per goal node, each from where the first set off
+GOAL_HOP_TRIES = 3
+
+#: a goal hop (Navigator._goal_hop) ends this much inside decision.success_radius_m of the
+#: goal node: a node stands within about a tenth of a metre of a small goal's footprint
+GOAL_HOP_MARGIN_M = 0.1
 
 #: metres a wider or thinner way to the goal must save to be taken (see Navigator._goal_approach)
 GOAL_APPROACH_SAVING_M = 1.0
@@ -190,6 +200,8 @@ class Navigator:
         #: the goal node approached once more because the robot stopped beyond
         #: success_radius_m of it (see _reached)
         self._goal_reapproached: int | None = None
+        #: hops on the action lattice made per goal node (see _goal_hop)
+        self._goal_hops: dict[int, int] = {}
         self._step_xy: tuple[float, float] | None = None   # where the last step was decided
         self._driven_m = 0.0   # metres between the poses the steps were decided at
         #: the instance sub-target being driven to: (node id, where the robot was when it was
@@ -243,6 +255,7 @@ class Navigator:
         self._goal_approach_xy = None
         self._goal_approach_node = None
         self._goal_reapproached = None
+        self._goal_hops = {}
         self._narrow = False
         self._looked_before_done = False
         self._look_xy = None
@@ -742,6 +755,10 @@ class Navigator:
                 replan = True
         if not replan:
             return self._emit(pose)
+        back = self._back_from_failed_hop(st.plan, pose)
+        if back is not None:
+            self._follow(back, pose)
+            return self._emit(pose)
         if st.plan is not None and not st.queue:
             self._reached(st.plan, pose)
             if st.scan_turns > 0:  # a frontier reached: look around before deciding
@@ -770,6 +787,10 @@ class Navigator:
                 st.plan, st.queue = None, []
                 if self._look_before_done(decision):
                     return self._turn(pose, st.scan_action)
+                hop = self._goal_hop(pose, decision)
+                if hop is not None:   # after the look: it may have sent the robot elsewhere
+                    self._follow(hop, pose)
+                    return self._emit(pose)
                 return "Done"
             if decision.kind == "none":
                 if self._can_narrow():
@@ -962,6 +983,104 @@ class Navigator:
                     self._goal_approach_node = dec.node_id
             else:
                 self.ikg.mark_visited(dec.node_id)
+
+    def _goal_hop(self, pose: tuple[float, float, float], decision: Decision
+                  ) -> PlannedPath | None:
+        """The last moves to the goal (``planning.goal_hop_max_moves``), or None.
+
+        A Done the approach point permits (:meth:`_at_goal_approach`) can come with the robot
+        beyond ``success_radius_m`` of the goal node: the path was planned on the map's cells,
+        and the moves of ``move_step_m`` ended up to half a step or more off its last one, or
+        the way back in planned from there compiled to a turn alone. dev-D's dev-64-2 (a
+        bowl) said Done 1.05 m from the node, 1.03 m from the bowl; dev-5-1 (a teddy bear)
+        1.17 m from the node, 1.00 m from the bear. This searches the places the actions
+        themselves reach (:func:`~dgn_ros.core.actions.lattice_moves_within`) for the fewest
+        moves to within ``success_radius_m - GOAL_HOP_MARGIN_M`` of the node, through cells
+        free at the robot's inflation, else at the thinner one, else through any cell the map
+        does not show occupied: the 0.1 m cells of a wall and a table's edge closed a gap
+        that the robot fits (dev-64-2), and a move that bumps costs a step, not a metre.
+        A hop cut short by a bump goes back to where it set off
+        (:meth:`_back_from_failed_hop`); the bump is on the map now (:meth:`_mark_bump`), so
+        the next Done there searches again round it, :data:`GOAL_HOP_TRIES` times per goal
+        node, and after the last the Done comes where it would have come without the hops:
+        a robot that stood within the success radius of a large goal's footprint, beyond it
+        of the node, must not end up elsewhere (dev-109-2 lost a teddy bear when a second
+        hop set off from where the first had bumped)."""
+        p = self.cfg.planning
+        nid = decision.node_id
+        if p.goal_hop_max_moves <= 0 or nid is None or nid not in self.ikg.graph or \
+                self._goal_hops.get(nid, 0) >= GOAL_HOP_TRIES or self.grid is None:
+            return None
+        pos = self.ikg.node(nid)["position"]
+        node_xy = (float(pos[0]), float(pos[1]))
+        success = self.cfg.decision.success_radius_m
+        if math.hypot(pose[0] - node_xy[0], pose[1] - node_xy[1]) <= success:
+            return None
+        self._goal_hops[nid] = self._goal_hops.get(nid, 0) + 1
+        grid = self.grid
+        radius = success - GOAL_HOP_MARGIN_M
+        if radius > 0:
+            for inflation in sorted({p.robot_radius_m, self._thin_inflation_m(), 0.0},
+                                    reverse=True):
+                blocked = self._blocked(pose[:2], inflation)
+
+                def free(a: tuple[float, float], b: tuple[float, float]) -> bool:
+                    n = max(2, int(math.ceil(math.dist(a, b) / (0.5 * grid.resolution))) + 1)
+                    pts = np.linspace(a, b, n)
+                    rc = grid.world_to_cells(pts)
+                    if not all(grid.in_bounds(int(r), int(c)) for r, c in rc):
+                        return False
+                    return not bool(blocked[rc[:, 0], rc[:, 1]].any())
+
+                acts = lattice_moves_within(pose, node_xy, radius, free, p.move_step_m,
+                                            p.rotate_step_deg, p.allow_strafe,
+                                            p.goal_hop_max_moves)
+                if not acts:
+                    continue
+                dec = dataclasses.replace(
+                    decision, kind="instance", is_goal=True, target_xy=node_xy,
+                    reason=f"{decision.reason}; the last moves to within {radius:.2f} m")
+                return self._lattice_plan(pose, acts, dec, inflation, hop_from=pose)
+        return None
+
+    def _back_from_failed_hop(self, plan: PlannedPath | None, pose: tuple[float, float, float]
+                              ) -> PlannedPath | None:
+        """The moves back to where a goal hop set off, when it ended (or was cut short)
+        anywhere but at its end: a move bumped into what the map did not show. The permission
+        to say Done is still held there (:meth:`_at_goal_approach`), so the Done comes where
+        it would have come without the hop. None for any other plan, or a hop that arrived."""
+        if plan is None or plan.hop_from is None:
+            return None
+        p = self.cfg.planning
+        if math.hypot(pose[0] - plan.goal_xy[0], pose[1] - plan.goal_xy[1]) \
+                <= 0.5 * p.move_step_m:
+            return None
+        start = plan.hop_from
+        acts = lattice_moves_within(pose, start[:2], 1e-3, lambda a, b: True, p.move_step_m,
+                                    p.rotate_step_deg, p.allow_strafe, p.goal_hop_max_moves)
+        if not acts:
+            return None
+        dec = dataclasses.replace(plan.decision,
+                                  reason=f"{plan.decision.reason}; a move bumped: back")
+        return self._lattice_plan(pose, acts, dec, 0.0)
+
+    def _lattice_plan(self, pose: tuple[float, float, float], actions: list[str],
+                      decision: Decision, inflation_m: float,
+                      hop_from: tuple[float, float, float] | None = None) -> PlannedPath:
+        """A plan of ``actions`` from ``pose``: the places they reach are its path."""
+        p = self.cfg.planning
+        at, xy = pose, [pose[:2]]
+        for a in actions:
+            at = apply_action(at, a, p.move_step_m, p.rotate_step_deg)
+            if math.dist(at[:2], xy[-1]) > 1e-9:
+                xy.append(at[:2])
+        assert self.grid is not None
+        pts = np.array(xy, dtype=np.float64)
+        cells = [(int(r), int(c)) for r, c in self.grid.world_to_cells(pts)]
+        return PlannedPath(cells, path_to_poses(pts, at[2]), list(actions),
+                           (len(xy) - 1) * p.move_step_m, decision,
+                           goal_xy=(float(at[0]), float(at[1])), inflation_m=inflation_m,
+                           hop_from=hop_from)
 
     def _reapproach_max_m(self) -> float:
         """The longest way the robot takes to approach the goal once more from beyond the

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from dgn_ros.core.actions import apply_action, compile_actions, path_to_poses
+from dgn_ros.core.actions import (apply_action, compile_actions, lattice_moves_within,
+                                  path_to_poses)
 from dgn_ros.core.astar import astar, path_length_cells
 from dgn_ros.core.config import GridConfig
 from dgn_ros.core.occupancy import OccupancyGrid, dilate
@@ -168,6 +169,51 @@ def test_compiled_actions_reach_the_path_end(points, yaw, strafe):
     for a in acts:
         pose = apply_action(pose, a)
     assert math.hypot(pose[0] - path[-1, 0], pose[1] - path[-1, 1]) <= 0.25 * 0.75 + 0.18
+
+
+def _end(pose, acts):
+    for a in acts:
+        pose = apply_action(pose, a)
+    return pose
+
+
+def test_lattice_moves_within_hand_cases():
+    """The fewest moves, then the fewest turns, to within a radius, on the places the
+    actions reach; None beyond max_moves; [] when the robot is there already."""
+    free = lambda a, b: True
+    assert lattice_moves_within((0, 0, 0), (2.0, 0), 0.8, free, max_moves=5) == \
+        ["MoveAhead"] * 5                                      # 1.25 m on: 0.75 m short
+    assert lattice_moves_within((0, 0, 0), (2.0, 0), 0.8, free, max_moves=4) is None
+    assert lattice_moves_within((0, 0, 0), (0.5, 0), 0.8, free) == []
+    # beside the robot: a strafe, or without strafing a turn first (turns cost no metres)
+    assert lattice_moves_within((0, 0, 0), (0, 1.1), 0.9, free, allow_strafe=True) == \
+        ["MoveLeft"]
+    assert lattice_moves_within((0, 0, 0), (0, 1.1), 0.9, free) == ["RotateLeft", "MoveAhead"]
+    # the move ahead is blocked: round it, one step aside first
+    no_ahead = lambda a, b: not (abs(a[1]) < 1e-9 and b[0] > a[0] + 1e-9)
+    acts = lattice_moves_within((0, 0, 0), (1.0, 0), 0.8, no_ahead, allow_strafe=True)
+    end = _end((0, 0, 0), acts)
+    assert len(acts) == 2 and "MoveAhead" in acts and math.hypot(end[0] - 1, end[1]) <= 0.8
+    assert lattice_moves_within((0, 0, 0), (1.0, 0), 0.8, lambda a, b: False) is None
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(0.3, 1.0),
+       st.sampled_from([0.0, math.pi / 2, math.pi, -math.pi / 2]), st.booleans())
+def test_lattice_moves_end_within_the_radius(tx, ty, radius, yaw, strafe):
+    acts = lattice_moves_within((0, 0, yaw), (tx, ty), radius, lambda a, b: True,
+                                allow_strafe=strafe, max_moves=12)
+    assert acts is not None
+    end = _end((0, 0, yaw), acts)
+    assert math.hypot(end[0] - tx, end[1] - ty) <= radius + 1e-9
+    moves = sum(a.startswith("Move") for a in acts)
+    # turns are free, so each move is one lattice step any way: the fewest moves is the
+    # smallest L1 norm of a lattice place within the radius
+    c, s_ = math.cos(yaw), math.sin(yaw)
+    fewest = min(abs(i) + abs(j) for i in range(-12, 13) for j in range(-12, 13)
+                 if math.hypot(0.25 * (i * c - j * s_) - tx, 0.25 * (i * s_ + j * c) - ty)
+                 <= radius + 1e-9)
+    assert moves == fewest
 
 
 def test_path_to_poses():

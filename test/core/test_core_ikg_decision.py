@@ -906,6 +906,92 @@ def test_a_path_cut_short_is_planned_again_to_the_same_instance(ekg, keep):
         assert max(abs(p[1]) for p in nav._state.plan.poses) > 0.5
 
 
+def _at_approach_point(ekg, hop_moves, pillow_xy=(1.2, 0.0), wall=None):
+    """A robot at (0, 0) facing +x, stopped at its approach point for a pillow (the goal)
+    beyond success_radius_m of it, as when the moves ended off the planned cell; the map
+    is free but for ``wall`` (occupied map points)."""
+    nav = Navigator(load_config(overrides={"planning.goal_hop_max_moves": hop_moves,
+                                           "navigator.scan_at_start": False}), ekg)
+    nav.set_goal(GoalDescription("Pillow"))
+    grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 60))
+    xs, ys = np.meshgrid(np.arange(-1.95, 3.95, 0.05), np.arange(-1.95, 1.95, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    if wall is not None:
+        for _ in range(5):
+            grid.mark_obstacles(wall)
+    nav.grid = grid
+    seen = [ob("Pillow", (*pillow_xy, 0.4))]
+    nav.observe(seen, robot_pose_xyyaw=(0.0, 0.0, 0.0))
+    (nid,) = nav.ikg.nodes_of("Pillow")
+    nav._goal_approach_xy, nav._goal_approach_node = (0.0, 0.0), nid
+    return nav, seen
+
+
+def _until_done(nav, seen, bumps=lambda a, b: False, steps=16):
+    """Step until Done; a move for which ``bumps(from, to)`` leaves the robot where it was."""
+    pose, acts = (0.0, 0.0, 0.0), []
+    for t in range(steps):
+        a = nav.step(seen, None, None, None, pose, stamp=float(t))
+        if a == "Done":
+            return pose, acts
+        acts.append(a)
+        new = apply_action(pose, a)
+        if not bumps(pose[:2], new[:2]):
+            pose = new
+    raise AssertionError(f"no Done in {steps} steps: {acts}")
+
+
+def test_a_done_beyond_the_success_radius_takes_the_last_moves_first(ekg):
+    """planning.goal_hop_max_moves: the approach point permits a Done 1.2 m from the goal
+    node (dev-D's dev-5-1 said Done 1.17 m from the node, 1.00 m from the bear). On, the robot
+    first makes the fewest moves on its own lattice to 0.1 m inside success_radius_m; off, it
+    says Done where it stands."""
+    pose, acts = _until_done(*_at_approach_point(ekg, 0))
+    assert acts == [] and pose[:2] == (0.0, 0.0)
+    pose, acts = _until_done(*_at_approach_point(ekg, 4))
+    assert acts == ["MoveAhead", "MoveAhead"] and math.hypot(pose[0] - 1.2, pose[1]) <= 0.9
+    # a table edge the map shows right ahead: round it (the map's cells, not the inflation)
+    edge = np.stack([np.full(7, 0.45), np.linspace(-0.15, 0.15, 7)], 1)
+    pose, acts = _until_done(*_at_approach_point(ekg, 4, wall=edge))
+    assert 2 <= sum(a.startswith("Move") for a in acts) <= 4
+    assert math.hypot(pose[0] - 1.2, pose[1]) <= 0.9 and abs(pose[1]) > 0.1
+    # too far for the moves allowed: Done where it stands, as before
+    pose, acts = _until_done(*_at_approach_point(ekg, 1, pillow_xy=(1.6, 0.0)))
+    assert acts == [] and pose[:2] == (0.0, 0.0)
+
+
+def test_a_hop_that_bumps_goes_back_and_says_done_where_it_set_off(ekg):
+    """The second move of the hop bumps into what the map does not show (dev-109-2: the
+    robot stood within 1 m of a teddy bear's footprint, 1.05 m from its node; a second hop
+    from where the first had bumped left it 1.03 m from the bear). The robot goes back to
+    where the hop set off; the next Done there tries again round the bump, GOAL_HOP_TRIES
+    times, and the last Done comes where it would have come without the hops. No hop is
+    made within the success radius."""
+    from dgn_ros.core.decision import Decision
+
+    wall_ahead = lambda a, b: b[0] > 0.3 and abs(b[1]) < 0.6
+    pose, acts = _until_done(*_at_approach_point(ekg, 4), bumps=wall_ahead, steps=40)
+    assert pose[:2] == pytest.approx((0.0, 0.0)) and acts[:2] == ["MoveAhead", "MoveAhead"]
+    # each bump is marked and the next try goes round it, back each time, then the Done
+    moves = [a for a in acts if a.startswith("Move")]
+    assert len(moves) > 3 and any(m != "MoveAhead" for m in moves)
+    # a way round that is free: the second try takes it and ends within the radius
+    post = lambda a, b: 0.3 < b[0] < 0.6 and abs(b[1]) < 0.1
+    pose, acts = _until_done(*_at_approach_point(ekg, 4), bumps=post, steps=40)
+    assert math.hypot(pose[0] - 1.2, pose[1]) <= 0.9 and abs(pose[1]) > 0.1
+    nav, seen = _at_approach_point(ekg, 4)
+    done = Decision("done", nav.ikg.nodes_of("Pillow")[0], (1.2, 0.0), is_goal=True,
+                    confirmed=True)
+    for _ in range(navigator_module.GOAL_HOP_TRIES):
+        hop = nav._goal_hop((0.0, 0.0, 0.0), done)
+        assert hop is not None and hop.decision.is_goal and hop.decision.kind == "instance"
+        assert hop.length == pytest.approx(0.5) and hop.hop_from == (0.0, 0.0, 0.0)
+    assert nav._goal_hop((0.0, 0.0, 0.0), done) is None
+    nav, seen = _at_approach_point(ekg, 4, pillow_xy=(0.95, 0.0))
+    assert nav._goal_hop((0.0, 0.0, 0.0), dataclasses.replace(
+        done, node_id=nav.ikg.nodes_of("Pillow")[0])) is None
+
+
 def test_the_goal_behind_a_counter_edge_is_approached_at_the_thinner_inflation(ekg):
     """A cup 0.7 m behind a counter's edge: at the robot's inflation no cell within
     success_radius_m of it can be planned to (the nearest is 1.3 m off; dev-20-0 said Done
