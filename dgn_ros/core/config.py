@@ -303,7 +303,8 @@ class PlanningConfig:
     #: A Done permitted at the goal's approach point with the robot beyond
     #: decision.success_radius_m of the goal node (the moves ended off the planned cell):
     #: first up to this many moves, searched on the places the actions reach, to 0.1 m
-    #: inside that radius; back where they set off if one bumps (0: off; Navigator._goal_hop).
+    #: inside that radius; back where they set off if one bumps, and tried again round the
+    #: bump, 3 times per goal node (0: off; Navigator._goal_hop).
     goal_hop_max_moves: int = field(default=0, metadata=value_range(0, 20))
 
 
