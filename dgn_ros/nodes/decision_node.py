@@ -81,6 +81,7 @@ from dgn_ros.nodes.ros_conversions import (FrameError, depth_to_metres, image_to
                                           intrinsics_matrix, pose_matrix, sensor_qos,
                                           stamp_to_ns, yaw_from_quaternion)
 from dgn_ros.nodes.runner import run_node
+from dgn_ros.nodes.service_call import call_with_resend
 
 PARAMETERS = [
     ParameterSpec("dgn_config", "", "DGN core config YAML; empty uses config/dgn.yaml"),
@@ -486,7 +487,9 @@ class DecisionNode(Node):
             req = DescribeGoalImage.Request(image=goal.goal_image, depth=goal.goal_depth)
             if goal.has_camera_info:
                 req.camera_info = goal.camera_info
-            resp = self._call(self.describe_client, req, p["describe_timeout_s"])
+            # a second copy only after a quarter of the wait: describing costs a detector run
+            resp = self._call(self.describe_client, req, p["describe_timeout_s"],
+                              first_resend_s=p["describe_timeout_s"] / 4)
             if resp is not None and resp.success and resp.category:
                 kp = np.asarray(resp.keypoints, np.float32).reshape(-1, 2)
                 d = int(resp.descriptor_size)
@@ -598,7 +601,7 @@ class DecisionNode(Node):
             self.diag.problem("resume_ikg: ikg/get is not available (is ikg_node running?): "
                               "starting from an empty IKG")
             return
-        resp = self._call(self.ikg_get_client, GetIkg.Request(), 10.0)
+        resp = self._call(self.ikg_get_client, GetIkg.Request(), 10.0, first_resend_s=1.0)
         if resp is None or not resp.success:
             self.diag.problem("resume_ikg: ikg/get failed" +
                               (f": {resp.message}" if resp else " (no answer in 10 s)") +
@@ -619,18 +622,16 @@ class DecisionNode(Node):
 
         if not self.params["update_ekg_at_end"] or not self.update_client.service_is_ready():
             return
-        resp = self._call(self.update_client, Trigger.Request(), 5.0)
+        resp = self._call(self.update_client, Trigger.Request(), 5.0, first_resend_s=None)
         if resp is not None:
             self.get_logger().info(f"ekg/update_from_ikg: {resp.success} {resp.message}")
 
-    def _call(self, client, request, timeout: float):
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout):
-            client.remove_pending_request(future)
-            return None
-        return future.result()
+    def _call(self, client, request, timeout: float, first_resend_s: float | None = 0.5):
+        """The response within ``timeout`` s or None. The request is sent again after
+        ``first_resend_s`` s without an answer, then after twice that, ... (a first response
+        can be lost to discovery: dgn_ros.nodes.service_call); None sends it once, for a
+        service that must not handle it twice."""
+        return call_with_resend(client, request, timeout, first_resend_s=first_resend_s)
 
     def wait_frame(self, after_ns: int, goal_handle) -> FrameInput | None:
         """The oldest observation array newer than ``after_ns`` with its depth (None: cancel)."""

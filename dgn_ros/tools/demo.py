@@ -174,8 +174,14 @@ def _navigate(args, ep, outcome, episodes_file, env, graph, out: Path) -> int:
               node.count_subscribers("dgn/observations") >= 2 and
               node.count_subscribers("/tf") >= 3 and
               node.count_subscribers("dgn/action") >= 1, 120, "the graph connecting")
-        resp = _result_of(load.call_async(LoadEpisode.Request(
-            episodes_file=str(episodes_file.resolve()), episode_index=0)), 120, "sim/load_episode")
+        from dgn_ros.nodes.service_call import call_with_resend
+
+        # a load may be handled twice (the same episode again); a first answer may be lost
+        resp = call_with_resend(load, LoadEpisode.Request(
+            episodes_file=str(episodes_file.resolve()), episode_index=0), 120,
+            first_resend_s=10.0)
+        if resp is None:
+            raise ToolError("sim/load_episode: no answer within 120 s")
         if not resp.success:
             raise ToolError(f"sim/load_episode: {resp.message}")
         _wait(lambda: poses and math.hypot(poses[-1][0] - ep.start[0],

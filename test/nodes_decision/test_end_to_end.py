@@ -29,6 +29,8 @@ import pytest
 from graph_helpers import wait_future, wait_until
 from ros_procs import REPO, tool
 
+from dgn_ros.nodes.service_call import call_with_resend
+
 HOUSES = "single-room.jsonl.gz"
 HOUSE_INDEX = 1
 SIM_CFG = {"simulator": {"width": 160, "height": 120},
@@ -96,8 +98,9 @@ def test_graph_success_rate_matches_in_process(in_process, procs, ros_env, clien
 
     rows = []
     for i, ep in enumerate(out.episodes):
-        resp = wait_future(load.call_async(LoadEpisode.Request(
-            episodes_file=str(episodes_file), episode_index=i)), 60)
+        resp = call_with_resend(load, LoadEpisode.Request(
+            episodes_file=str(episodes_file), episode_index=i), 60, first_resend_s=10.0)
+        assert resp is not None, "sim/load_episode: no answer"
         assert resp.success, resp.message
         wait_until(lambda: poses and math.hypot(poses[-1][0] - ep.start[0],
                                                 poses[-1][1] - ep.start[1]) < 1e-3,

@@ -6,8 +6,10 @@ import math
 
 import numpy as np
 
-from graph_helpers import K, H, W, wait_future, wait_matched, wait_until
+from graph_helpers import K, H, W, wait_matched, wait_until
 from ros_procs import tool
+
+from dgn_ros.nodes.service_call import call_with_resend
 
 
 def test_map_plan_path_and_path_following(procs, ros_env, client_node):
@@ -91,7 +93,7 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
     req.start.pose.orientation = quaternion_from_yaw(0.0)
     req.goal.pose.position.x = 3.0
     req.goal_tolerance = 0.2
-    resp = wait_future(client.call_async(req), 20)
+    resp = call_with_resend(client, req, 20)
     assert resp.success, resp.message
     xy = np.array([(p.pose.position.x, p.pose.position.y) for p in resp.path.poses])
     assert math.hypot(xy[-1, 0] - 3.0, xy[-1, 1]) <= 0.25
@@ -101,7 +103,7 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
     far = PlanPath.Request()
     far.goal.pose.position.x = 2.05           # inside the wall, no tolerance to step off
     far.goal_tolerance = 0.01
-    bad = wait_future(client.call_async(far), 20)
+    bad = call_with_resend(client, far, 20)
     assert not bad.success and "no collision-free path" in bad.message
 
     # execution: follow a straight path from the current pose (0, 0, 0)

@@ -25,7 +25,10 @@ import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from dgn_ros.nodes.service_call import call_with_resend
+
 TIMEOUT_S = 30.0
+HANDLED_ONCE = {"ekg/update_from_ikg"}   # services that must not get a second copy
 
 
 def snapshot_dict(msg) -> dict:
@@ -50,6 +53,12 @@ class Peer(Node):
 
     def _on_snapshot(self, msg):
         self.snapshot = msg
+
+    def wait_future(self, future, seconds: float) -> bool:
+        deadline = time.monotonic() + seconds
+        while not future.done() and time.monotonic() < deadline:
+            rclpy.spin_once(self, timeout_sec=0.05)
+        return future.done()
 
     def spin_until(self, cond, what: str, timeout_s: float = TIMEOUT_S):
         deadline = time.monotonic() + timeout_s
@@ -202,9 +211,11 @@ def main(argv: list[str]) -> int:
             client = peer.create_client(Srv, name)
             if not client.wait_for_service(timeout_sec=TIMEOUT_S):
                 raise SystemExit(f"graph_peer: service {name} not available")
-            future = client.call_async(req)
-            peer.spin_until(future.done, f"the {name} response")
-            res = future.result()
+            # an EKG update must not be handled twice; the rest may be sent again
+            res = call_with_resend(client, req, TIMEOUT_S, peer.wait_future,
+                                   first_resend_s=None if name in HANDLED_ONCE else 0.5)
+            if res is None:
+                raise SystemExit(f"graph_peer: no {name} response in {TIMEOUT_S} s")
             if cmd == "trigger":
                 out = {"success": bool(res.success), "message": res.message}
             else:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dgn_ros.nodes.service_call import call_with_resend
 from dgn_ros.paths import data_dir
 
 WIDTH, HEIGHT = 160, 120
@@ -76,9 +77,15 @@ class Probe:
     def call(self, srv_type, name: str, request, timeout: float = 30.0):
         client = self.node.create_client(srv_type, name)
         self.spin_until(client.service_is_ready, timeout, f"service {name}")
-        future = client.call_async(request)
-        self.spin_until(future.done, timeout, f"response of {name}")
-        return future.result()
+        def wait(future, seconds):
+            deadline = time.monotonic() + seconds
+            while not future.done() and time.monotonic() < deadline:
+                self.executor.spin_once(timeout_sec=0.05)
+            return future.done()
+
+        response = call_with_resend(client, request, timeout, wait)
+        assert response is not None, f"no response of {name} within {timeout} s"
+        return response
 
     def wait_subscribed(self, *publishers, timeout: float = 20.0) -> None:
         """Each publisher matched with its subscribers, and settled (see discovery.py: a

@@ -30,15 +30,22 @@ def client_node(ros_env, monkeypatch):
 
 def _call(node, client, request, timeout=20.0):
     import rclpy
+    from dgn_ros.nodes.service_call import call_with_resend
 
     assert client.wait_for_service(timeout_sec=timeout), f"{client.srv_name} not available"
-    future = client.call_async(request)
     executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
-    executor.spin_until_future_complete(future, timeout_sec=timeout)
-    executor.remove_node(node)
-    assert future.done(), f"{client.srv_name}: no response"
-    return future.result()
+
+    def spin(future, seconds):
+        executor.spin_until_future_complete(future, timeout_sec=seconds)
+        return future.done()
+
+    try:
+        response = call_with_resend(client, request, timeout, spin)
+    finally:
+        executor.remove_node(node)
+    assert response is not None, f"{client.srv_name}: no response"
+    return response
 
 
 def test_query_priors_from_ekg_node(ros_env, procs, client_node):
