@@ -27,7 +27,13 @@ goal and the central column often holds both the goal and what it stands on or s
    offset, the one of the fewest pixels wins: the object on the surface (the bowl, not the
    table under it). Driving to the bowl reaches the table; driving to the table's middle
    missed the bowl at its end (dev-27-0). On the dev episodes' goal images this picks the
-   target instance in 259 of 274 against 246 by rules 1-3 alone.
+   target instance in 259 of 274 against 246 by rules 1-3 alone. A surface
+   (``SURFACE_CATEGORIES``) whose median depth lies more than ``_BEHIND_M`` beyond that of
+   another such detection that is not a surface is seen behind it, and is left out of this
+   choice: a chair 0.5 m before the camera hides all but the edge of the table behind it,
+   so the table had the fewer pixels and the robot drove to the table (dev-D's dev-20-1 and
+   dev-57-2, Dones 1.45 and 1.16 m from the goal chair). On the goal images of three dev
+   episode sets (664) that changes those two picks, both to the target, and no other.
 """
 
 from __future__ import annotations
@@ -56,6 +62,11 @@ GOAL_MAX_DEPTH_M = 1.5
 #: Rule 5's tolerances, as fractions of the image width.
 _NEAR_CENTRE = 1.0 / 16.0
 _SAME_OFFSET = 1.0 / 50.0
+#: Rule 5: large furniture that smaller goals stand on; a surface this much (metres of median
+#: depth) beyond a detection of another kind among the rule's equals is seen behind it.
+SURFACE_CATEGORIES = frozenset({"DiningTable", "Bed", "Sofa", "CounterTop", "Desk", "SideTable",
+                                "CoffeeTable", "Dresser", "ShelvingUnit", "TVStand"})
+_BEHIND_M = 0.2
 
 
 def choose_goal(candidates: Sequence[GoalCandidate], width: int, height: int,
@@ -95,6 +106,17 @@ def choose_goal(candidates: Sequence[GoalCandidate], width: int, height: int,
         return best
     alike = [r for r in rows if r[1][:2] == best_key[:2]
              and -r[1][2] <= -best_key[2] + _SAME_OFFSET * width]
+    objects = [candidates[r[0]].depth_m for r in alike
+               if candidates[r[0]].category not in SURFACE_CATEGORIES
+               and candidates[r[0]].depth_m is not None]
+    nearest_object = min(objects, default=None)
+
+    def behind(r: tuple[int, tuple, int]) -> bool:
+        cand = candidates[r[0]]
+        return (cand.category in SURFACE_CATEGORIES and cand.depth_m is not None and
+                nearest_object is not None and cand.depth_m > nearest_object + _BEHIND_M)
+
+    alike = [r for r in alike if not behind(r)] or alike
     return min(alike, key=lambda r: (r[2], r[0]))[0]
 
 

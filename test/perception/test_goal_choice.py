@@ -84,3 +84,29 @@ def test_detection_depth_is_the_median_of_valid_pixels():
     assert detection_depth_m(depth, None, (10, 10, 20, 20)) == pytest.approx(0.8)   # the box
     assert detection_depth_m(None, mask, (10, 10, 20, 20)) is None
     assert detection_depth_m(np.zeros((40, 60)), mask, (10, 10, 20, 20)) is None
+
+
+def test_a_surface_seen_behind_an_object_in_front_of_it_is_not_the_goal():
+    """Rule 5's exception: a chair 0.5 m before the camera hides all but the edges of the
+    table 0.9 m away, so the table has the fewer pixels, its centroid as near the centre:
+    the chair is the goal (dev-D's dev-20-1 and dev-57-2 drove to the table and said Done
+    1.45 and 1.16 m from the goal chair). A table only 0.1 m beyond the chair is not behind
+    it, and rule 5 keeps the fewer pixels (dev-47-0: the goal was the table); without depth
+    nothing changes; a bowl on the table is no surface and still wins."""
+    w, h = 160, 120
+    pref = {"DiningTable", "Chair", "Bowl"}
+
+    def cand(cat, mask, depth=None):
+        return GoalCandidate(cat, (0, 0, w, h), mask, 0.9, depth)
+
+    chair_mask = _mask(w, h, 50, 112, 20, 120)
+    table_mask = _mask(w, h, 20, 50, 40, 70) | _mask(w, h, 112, 142, 40, 70)
+    chair, table = cand("Chair", chair_mask, 0.5), cand("DiningTable", table_mask, 0.9)
+    assert table_mask.sum() < chair_mask.sum()
+    assert choose_goal([table, chair], w, h, preferred=pref) == 1
+    near_table = cand("DiningTable", table_mask, 0.6)
+    assert choose_goal([near_table, chair], w, h, preferred=pref) == 0
+    assert choose_goal([cand("DiningTable", table_mask), cand("Chair", chair_mask)], w, h,
+                       preferred=pref) == 0
+    bowl = cand("Bowl", _mask(w, h, 78, 84, 30, 36), 1.0)
+    assert choose_goal([table, chair, bowl], w, h, preferred=pref) == 2
