@@ -28,12 +28,12 @@ goal and the central column often holds both the goal and what it stands on or s
    table under it). Driving to the bowl reaches the table; driving to the table's middle
    missed the bowl at its end (dev-27-0). On the dev episodes' goal images this picks the
    target instance in 259 of 274 against 246 by rules 1-3 alone. A surface
-   (``SURFACE_CATEGORIES``) whose median depth lies more than ``_BEHIND_M`` beyond that of
-   another such detection that is not a surface is seen behind it, and is left out of this
-   choice: a chair 0.5 m before the camera hides all but the edge of the table behind it,
-   so the table had the fewer pixels and the robot drove to the table (dev-D's dev-20-1 and
-   dev-57-2, Dones 1.45 and 1.16 m from the goal chair). On the goal images of three dev
-   episode sets (664) that changes those two picks, both to the target, and no other.
+   (``SURFACE_CATEGORIES``) whose median depth lies more than ``_BEHIND_M`` beyond the
+   nearest of these detections that is not a surface is seen behind it, and is left out of
+   this choice: a chair 0.5 m before the camera hid all but the edges of the table behind
+   it, so the table had the fewer pixels and the robot drove to the table (dev-D's dev-20-1
+   and dev-57-2, Dones 1.45 and 1.16 m from the goal chair). On the goal images of three
+   dev episode sets (664) that changes those two picks, both to the target, and no other.
 """
 
 from __future__ import annotations

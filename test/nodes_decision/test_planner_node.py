@@ -94,7 +94,7 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
     req.goal.pose.position.x = 3.0
     req.goal_tolerance = 0.2
     resp = call_with_resend(client, req, 20)
-    assert resp.success, resp.message
+    assert resp is not None and resp.success, resp and resp.message
     xy = np.array([(p.pose.position.x, p.pose.position.y) for p in resp.path.poses])
     assert math.hypot(xy[-1, 0] - 3.0, xy[-1, 1]) <= 0.25
     assert np.abs(xy[:, 1]).max() > 0.7       # around the wall, not through it
@@ -104,7 +104,7 @@ def test_map_plan_path_and_path_following(procs, ros_env, client_node):
     far.goal.pose.position.x = 2.05           # inside the wall, no tolerance to step off
     far.goal_tolerance = 0.01
     bad = call_with_resend(client, far, 20)
-    assert not bad.success and "no collision-free path" in bad.message
+    assert bad is not None and not bad.success and "no collision-free path" in bad.message
 
     # execution: follow a straight path from the current pose (0, 0, 0)
     path = Path()

@@ -77,6 +77,7 @@ class Probe:
     def call(self, srv_type, name: str, request, timeout: float = 30.0):
         client = self.node.create_client(srv_type, name)
         self.spin_until(client.service_is_ready, timeout, f"service {name}")
+
         def wait(future, seconds):
             deadline = time.monotonic() + seconds
             while not future.done() and time.monotonic() < deadline:
