@@ -488,8 +488,8 @@ class DecisionNode(Node):
             if goal.has_camera_info:
                 req.camera_info = goal.camera_info
             # a second copy only after a quarter of the wait: describing costs a detector run
-            resp = self._call(self.describe_client, req, p["describe_timeout_s"],
-                              first_resend_s=p["describe_timeout_s"] / 4)
+            resp = call_with_resend(self.describe_client, req, p["describe_timeout_s"],
+                                    first_resend_s=p["describe_timeout_s"] / 4)
             if resp is not None and resp.success and resp.category:
                 kp = np.asarray(resp.keypoints, np.float32).reshape(-1, 2)
                 d = int(resp.descriptor_size)
@@ -557,8 +557,8 @@ class DecisionNode(Node):
             return
         ready = self.priors_client.wait_for_service(timeout_sec=2.0) if use else \
             self.priors_client.service_is_ready()
-        resp = self._call(self.priors_client, QueryPriors.Request(target_category=goal),
-                          5.0) if ready else None
+        resp = call_with_resend(self.priors_client, QueryPriors.Request(target_category=goal),
+                                5.0) if ready else None
         source = f"ekg_file ({'ekg_node unavailable' if use else 'priors_from_ekg_node off'})"
         if resp is None or not resp.success:
             if use:
@@ -586,7 +586,7 @@ class DecisionNode(Node):
         if not self.ikg_reset_client.wait_for_service(timeout_sec=2.0):
             self.diag.problem("reset_ikg_on_goal: ikg/reset is not available")
             return
-        resp = self._call(self.ikg_reset_client, Trigger.Request(), 5.0)
+        resp = call_with_resend(self.ikg_reset_client, Trigger.Request(), 5.0)
         if resp is None or not resp.success:
             self.diag.problem("ikg/reset failed" + (f": {resp.message}" if resp else ""))
 
@@ -601,7 +601,7 @@ class DecisionNode(Node):
             self.diag.problem("resume_ikg: ikg/get is not available (is ikg_node running?): "
                               "starting from an empty IKG")
             return
-        resp = self._call(self.ikg_get_client, GetIkg.Request(), 10.0, first_resend_s=1.0)
+        resp = call_with_resend(self.ikg_get_client, GetIkg.Request(), 10.0, first_resend_s=1.0)
         if resp is None or not resp.success:
             self.diag.problem("resume_ikg: ikg/get failed" +
                               (f": {resp.message}" if resp else " (no answer in 10 s)") +
@@ -622,16 +622,10 @@ class DecisionNode(Node):
 
         if not self.params["update_ekg_at_end"] or not self.update_client.service_is_ready():
             return
-        resp = self._call(self.update_client, Trigger.Request(), 5.0, first_resend_s=None)
+        # sent once: a second copy would count the IKG into the EKG twice
+        resp = call_with_resend(self.update_client, Trigger.Request(), 5.0, first_resend_s=None)
         if resp is not None:
             self.get_logger().info(f"ekg/update_from_ikg: {resp.success} {resp.message}")
-
-    def _call(self, client, request, timeout: float, first_resend_s: float | None = 0.5):
-        """The response within ``timeout`` s or None. The request is sent again after
-        ``first_resend_s`` s without an answer, then after twice that, ... (a first response
-        can be lost to discovery: dgn_ros.nodes.service_call); None sends it once, for a
-        service that must not handle it twice."""
-        return call_with_resend(client, request, timeout, first_resend_s=first_resend_s)
 
     def wait_frame(self, after_ns: int, goal_handle) -> FrameInput | None:
         """The oldest observation array newer than ``after_ns`` with its depth (None: cancel)."""

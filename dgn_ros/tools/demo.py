@@ -31,6 +31,7 @@ from pathlib import Path
 
 import yaml
 
+from dgn_ros.nodes.service_call import call_with_resend, wait_on_other_thread
 from dgn_ros.paths import REPO_ROOT, data_dir
 from dgn_ros.tools.cli import ToolError, run_tool
 from dgn_ros.tools.ros_env import ros_environment
@@ -62,9 +63,7 @@ def _wait(cond, timeout: float, what: str) -> None:
 
 
 def _result_of(future, timeout: float, what: str):
-    done = threading.Event()
-    future.add_done_callback(lambda _f: done.set())
-    if not done.wait(timeout):
+    if not wait_on_other_thread(future, timeout):
         raise ToolError(f"{what}: no answer within {timeout:g} s")
     return future.result()
 
@@ -174,8 +173,6 @@ def _navigate(args, ep, outcome, episodes_file, env, graph, out: Path) -> int:
               node.count_subscribers("dgn/observations") >= 2 and
               node.count_subscribers("/tf") >= 3 and
               node.count_subscribers("dgn/action") >= 1, 120, "the graph connecting")
-        from dgn_ros.nodes.service_call import call_with_resend
-
         # a load may be handled twice (the same episode again); a first answer may be lost
         resp = call_with_resend(load, LoadEpisode.Request(
             episodes_file=str(episodes_file.resolve()), episode_index=0), 120,
