@@ -48,6 +48,7 @@ decision:                         # Sec. III-B
   rejected_goal_radius_m: 1.5     # correlated objects this near a goal-category instance gone to and not confirmed: no Eq. 5 candidates; 0: off
   distance_preference: farther    # g_dis of Eq. 5: farther (the paper) | nearer
   success_radius_m: 1.0
+  goal_by_footprint: true         # ... measured to the floor points seen of the goal, one per 0.1 m cell, not to its centre (a node without them: the centre)
   goal_min_match_degree: 0.2
   goal_min_matches: 8
   goal_min_appearance: 0.3        # colour-histogram similarity (Bhattacharyya) for the goal; 0: off
@@ -86,7 +87,7 @@ planning:                         # Sec. III-C
   rotate_step_deg: 90.0
   allow_strafe: true
   max_actions: 400
-  goal_hop_max_moves: 0             # a Done at the approach point beyond success_radius_m of the goal node: up to this many moves to 0.1 m inside it first (back if one bumps); 0: off
+  goal_hop_max_moves: 4             # a Done at the approach point beyond success_radius_m of the goal (its footprint, else its node): up to this many moves to 0.1 m inside it first (back if one bumps); 0: off
 
 navigator:                        # ablations (Table III), look-around scans
   use_ekg: true

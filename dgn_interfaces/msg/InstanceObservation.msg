@@ -32,3 +32,8 @@ float32[] appearance
 # Surround: the same histogram of a ring around the box (one box size beyond each side), the
 # instance's own pixels left out: its wall and neighbours. Empty when not computed.
 float32[] surround
+# Footprint: floor points of the instance's mask, one per 0.1 m lattice cell (the mean of its
+# points in that cell), in the array's header frame, row-major (x0, y0, x1, y1, ...), metres
+# (dgn_ros/core/footprint.py). The goal is approached and Done said by them. Empty for a box
+# without a mask.
+float32[] footprint

@@ -172,10 +172,13 @@ def compile_actions(path_xy: np.ndarray | Sequence[Sequence[float]], pose: Seque
 def lattice_moves_within(pose: Sequence[float], target_xy: Sequence[float], radius: float,
                          move_free: Callable[[tuple[float, float], tuple[float, float]], bool],
                          move_step: float = 0.25, rotate_step_deg: float = 90.0,
-                         allow_strafe: bool = False, max_moves: int = 4) -> list[str] | None:
+                         allow_strafe: bool = False, max_moves: int = 4,
+                         distance: Callable[[float, float], float] | None = None
+                         ) -> list[str] | None:
     """The fewest discrete moves (then the fewest turns) that bring a robot at ``pose`` to a
-    place within ``radius`` of ``target_xy``, each move along a segment ``move_free`` accepts;
-    None when no place within ``max_moves`` moves is (``[]``: the robot is there already).
+    place within ``radius`` of ``target_xy`` (by ``distance(x, y)`` when given: of a goal's
+    footprint), each move along a segment ``move_free`` accepts; None when no place within
+    ``max_moves`` moves is (``[]``: the robot is there already).
 
     A path planned on a finer grid than the moves reach ends where the moves do, up to half a
     step or more off its last cell; this searches the places the actions themselves reach,
@@ -183,7 +186,10 @@ def lattice_moves_within(pose: Sequence[float], target_xy: Sequence[float], radi
     A best-first search over (place, heading), the cost (moves, turns) compared in order."""
     x0, y0, yaw0 = (float(v) for v in pose)
     tx, ty = float(target_xy[0]), float(target_xy[1])
-    if math.hypot(tx - x0, ty - y0) <= radius:
+    if distance is None:
+        def distance(x: float, y: float) -> float:
+            return math.hypot(tx - x, ty - y)
+    if distance(x0, y0) <= radius:
         return []
     moves = ("MoveAhead", "MoveLeft", "MoveRight") if allow_strafe else ("MoveAhead",)
     headings = max(1, round(360.0 / rotate_step_deg))
@@ -197,7 +203,7 @@ def lattice_moves_within(pose: Sequence[float], target_xy: Sequence[float], radi
     tie = 0
     while heap:
         n_moves, n_turns, _, x, y, k, acts = heapq.heappop(heap)
-        if math.hypot(tx - x, ty - y) <= radius:
+        if distance(x, y) <= radius:
             return list(acts)
         yaw = yaw0 + math.radians(rotate_step_deg) * k
         options = [(m, *apply_action((x, y, yaw), m, move_step, rotate_step_deg)[:2], k)

@@ -6,7 +6,10 @@ distance, which is consistent for these costs, so the returned cost is optimal (
 compare it with networkx's Dijkstra). ``goal_radius`` turns the goal into "any free cell within
 this many cells of the goal": the heuristic becomes ``max(0, euclid - goal_radius)``, still
 consistent, which is how the planner reaches "an accessible point around the target" when the
-target itself is an obstacle.
+target itself is an obstacle. ``goal_distance`` makes the goal a set of cells instead (an
+object's footprint): a ``(rows, cols)`` array of each cell's distance to the set, in cells, and
+the goal "any free cell within ``goal_radius`` of the set"; the heuristic ``max(0, distance -
+goal_radius)`` stays consistent, a distance to a set being 1-Lipschitz.
 
 Implementation notes: the grid is padded with a blocked border and flattened to ``bytes`` so the
 inner loop is plain integer arithmetic without bounds checks.
@@ -24,7 +27,8 @@ SQRT2 = math.sqrt(2.0)
 
 def astar(grid_bool_blocked: np.ndarray, start_cell: tuple[int, int],
           goal_cell: tuple[int, int], goal_radius: float = 0.0,
-          allow_blocked_start: bool = True) -> tuple[list[tuple[int, int]] | None, float]:
+          allow_blocked_start: bool = True, goal_distance: np.ndarray | None = None
+          ) -> tuple[list[tuple[int, int]] | None, float]:
     """Shortest 8-connected path from ``start_cell`` to ``goal_cell`` on a boolean grid.
 
     Args:
@@ -33,6 +37,9 @@ def astar(grid_bool_blocked: np.ndarray, start_cell: tuple[int, int],
         goal_radius: accept any free cell within this Euclidean distance (cells) of the goal.
         allow_blocked_start: a start inside an inflated obstacle may step out of it (a robot
             that drifted close to a wall must still be able to leave).
+        goal_distance: ``(rows, cols)`` distance (cells) of each cell to a goal set; when
+            given, ``goal_cell`` is ignored and the goal is any free cell within
+            ``goal_radius`` of the set.
 
     Returns:
         ``(path, cost)``: the cells from start to the reached goal inclusive and the cost in
@@ -48,7 +55,12 @@ def astar(grid_bool_blocked: np.ndarray, start_cell: tuple[int, int],
         raise ValueError(f"start cell {start_cell} is outside the {h}x{w} grid")
     if goal_radius < 0 or math.isnan(goal_radius):
         raise ValueError(f"goal_radius must be >= 0, got {goal_radius}")
-    if goal_radius == 0 and not (0 <= gr < h and 0 <= gc < w):
+    if goal_distance is not None:
+        goal_distance = np.asarray(goal_distance, dtype=np.float64)
+        if goal_distance.shape != (h, w):
+            raise ValueError(f"goal_distance has shape {goal_distance.shape}, the grid "
+                             f"{(h, w)}")
+    elif goal_radius == 0 and not (0 <= gr < h and 0 <= gc < w):
         raise ValueError(f"goal cell {goal_cell} is outside the {h}x{w} grid")
 
     W = w + 2
@@ -64,7 +76,13 @@ def astar(grid_bool_blocked: np.ndarray, start_cell: tuple[int, int],
     goal_r, goal_c = gr + 1, gc + 1
     rows = np.arange(h + 2, dtype=np.float64)[:, None] - goal_r
     cols = np.arange(W, dtype=np.float64)[None, :] - goal_c
-    if goal_radius == 0:
+    if goal_distance is not None:
+        dist = np.full((h + 2, W), np.inf)
+        dist[1:-1, 1:-1] = goal_distance
+        h_arr = np.maximum(dist - goal_radius, 0.0)
+        h_arr[~np.isfinite(h_arr)] = 0.0  # the blocked border
+        is_goal = ((dist <= goal_radius) & (padded == 0)).astype(np.uint8)
+    elif goal_radius == 0:
         if padded[goal_r, goal_c]:
             return None, math.inf
         a, b = np.abs(rows), np.abs(cols)

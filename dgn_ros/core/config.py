@@ -142,6 +142,12 @@ class DecisionConfig:
     distance_preference: Literal["farther", "nearer"] = "farther"
     #: Done when the matched goal instance is within this distance of the robot.
     success_radius_m: float = field(default=1.0, metadata=value_range(0.0, lo_open=True))
+    #: The goal's distance, for its approach and for Done, measured to its footprint (the
+    #: floor points seen of it, one per 0.1 m cell, dgn_ros/core/footprint.py) instead of
+    #: its centre: a bed's centre lies up to a metre inside it. A node without a footprint
+    #: (box-only detections) keeps its centre. False: the centre always (stop 36: +1.4 ±
+    #: 0.9 SPL on dev-D, paired; docs/results.md).
+    goal_by_footprint: bool = True
     #: A goal-category instance is the goal when its keypoint match degree reaches this
     #: (the test is skipped when the goal image or the node has no keypoints).
     goal_min_match_degree: float = field(default=0.2, metadata=value_range(0.0, 1.0))
@@ -301,11 +307,14 @@ class PlanningConfig:
     #: Upper bound on the actions compiled from one path.
     max_actions: int = field(default=400, metadata=value_range(1))
     #: A Done permitted at the goal's approach point with the robot beyond
-    #: decision.success_radius_m of the goal node (the moves ended off the planned cell):
-    #: first up to this many moves, searched on the places the actions reach, to 0.1 m
-    #: inside that radius; back where they set off if one bumps, and tried again round the
-    #: bump, 3 times per goal node (0: off; Navigator._goal_hop).
-    goal_hop_max_moves: int = field(default=0, metadata=value_range(0, 20))
+    #: decision.success_radius_m of the goal (of its footprint with
+    #: decision.goal_by_footprint, else of its node: the moves ended off the planned cell,
+    #: or the last one bumped): first up to this many moves, searched on the places the
+    #: actions reach, to 0.1 m inside that radius; back where they set off if one bumps, and
+    #: tried again round the bump, 3 times per goal node (0: off; Navigator._goal_hop). On
+    #: since stop 36, with the footprint: its approach ends nearer the radius than the
+    #: centre's did.
+    goal_hop_max_moves: int = field(default=4, metadata=value_range(0, 20))
 
 
 @dataclass

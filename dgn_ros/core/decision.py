@@ -34,8 +34,9 @@ Both rules share the goal test and the exploration fallback:
   ``goal_min_context`` of the goal image's other objects stand where it shows them (the
   context test);
   with neither (a category-only goal) any goal-category node matches. A matched goal always
-  wins; the decision is ``done`` once the robot is within ``success_radius_m`` of it (or the
-  navigator reports it stands at its approach point). Unmatched goal-category nodes stay
+  wins; the decision is ``done`` once the robot is within ``success_radius_m`` of it (of its
+  footprint with ``goal_by_footprint``: :func:`goal_distance`), or the navigator reports it
+  stands at its approach point. Unmatched goal-category nodes stay
   candidates (g_target = ``goal_term_weight`` * (1 + m) / 2): the robot goes to look at them
   closer, before the correlated objects;
 * with no candidate the robot explores the *nearest frontier* (free cells bordering unknown
@@ -57,7 +58,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Literal, Protocol, runtime_checkable
+from typing import Callable, Literal, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -284,6 +285,17 @@ def _dist(ctx: DecisionContext, nid: int) -> float:
     return math.hypot(p[0] - ctx.robot_xy[0], p[1] - ctx.robot_xy[1])
 
 
+def goal_distance(ikg: InternalKnowledgeGraph, cfg: DecisionConfig, nid: int,
+                  xy: Sequence[float]) -> float:
+    """The distance from ``xy`` to goal node ``nid`` that Done is judged by: to its footprint
+    with ``goal_by_footprint`` (never less than the distance to the object: see
+    :meth:`InternalKnowledgeGraph.distance_to_instance`), else to its centre."""
+    if cfg.goal_by_footprint:
+        return ikg.distance_to_instance(nid, xy)
+    p = ikg.node(nid)["position"]
+    return math.hypot(float(p[0]) - float(xy[0]), float(p[1]) - float(xy[1]))
+
+
 def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
                    unconfirmed: bool = False) -> Decision | None:
     """Approach the best confirmed goal node, or say Done at it: the highest m, nearest on a
@@ -300,7 +312,7 @@ def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
         best = min(pool, key=lambda n: (-matches[n][0], _dist(ctx, n), n))
     p = ctx.ikg.node(best)["position"]
     xy = (float(p[0]), float(p[1]))
-    d = _dist(ctx, best)
+    d = goal_distance(ctx.ikg, ctx.cfg, best, ctx.robot_xy)
     what = "goal matched" if matches[best][1] else "best unconfirmed goal candidate"
     at_approach = ctx.at_goal_approach and ctx.goal_approach_node in (None, best)
     if d <= ctx.cfg.success_radius_m or at_approach:

@@ -15,8 +15,8 @@ metric position decides; beyond it they tell two nearby instances of one categor
 Among the passing nodes the one with the smallest position + F_ext distance wins; within one
 frame the assignment is one-to-one.
 A matched node is updated (sigma + 1, sigma-weighted running means of position and F_ext, the
-larger keypoint set kept, the appearance and surround histograms added up); otherwise a new
-node joins the graph, connected to every reachable instance.
+larger keypoint set kept, the appearance and surround histograms added up, the footprints
+joined); otherwise a new node joins the graph, connected to every reachable instance.
 
 Reachability (Eq. 3): ``w_ij = (1 - lambda) * d + lambda * o`` with d the Euclidean distance
 (metres) and o the obstacle fraction of the straight line between the two instances on the
@@ -32,7 +32,9 @@ File format (JSON, UTF-8, not pickle), version 1::
                 "descriptors": ARRAY, "sigma", "first_seen", "last_seen", "visited", "score",
                 "appearance": ARRAY (optional: colour-histogram pixel counts, summed over the
                 views), "surround": ARRAY (optional: the same of the ring around the
-                instance), "seen_from": [x, y] | null}],
+                instance), "footprint": ARRAY (optional: (k, 2) floor points of the
+                instance, one per 0.1 m cell, see dgn_ros/core/footprint.py),
+                "seen_from": [x, y] | null}],
      "edges": [[u, v, weight, distance, obstacle_fraction]]}
 
 with ``ARRAY = {"dtype": "float32", "shape": [...], "data": base64 of little-endian bytes}``.
@@ -53,6 +55,7 @@ import numpy as np
 from dgn_ros.core.atomic_io import write_json_atomic
 from dgn_ros.core.config import IKGConfig
 from dgn_ros.core.features import external_features
+from dgn_ros.core.footprint import distance_to_footprint, merge_footprints
 from dgn_ros.core.matching import KeypointMatcher, MutualNearestNeighbourMatcher, match_degree
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.occupancy import OccupancyGrid
@@ -63,6 +66,12 @@ IKG_VERSION = 1
 
 class IKGFormatError(ValueError):
     """An IKG file is damaged, from another version, or has a bad field (named in the message)."""
+
+
+def _footprint_of(ob: InstanceObservation) -> np.ndarray:
+    fp = getattr(ob, "footprint", None)
+    return np.zeros((0, 2), np.float32) if fp is None else \
+        np.asarray(fp, np.float32).reshape(-1, 2).copy()
 
 
 class ObservationError(ValueError):
@@ -117,6 +126,17 @@ class InternalKnowledgeGraph:
     def node(self, node_id: int) -> dict[str, Any]:
         return self.graph.nodes[node_id]
 
+    def distance_to_instance(self, node_id: int, xy: Sequence[float]) -> float:
+        """How far (metres, on the floor) ``xy`` is from the instance of ``node_id``: from the
+        nearest point of its footprint when it has one (at least as far as from the object:
+        the points lie on it), else from its centre. See :mod:`dgn_ros.core.footprint`."""
+        data = self.graph.nodes[node_id]
+        fp = data.get("footprint")
+        if fp is not None and len(fp):
+            return distance_to_footprint(fp, (float(xy[0]), float(xy[1])))
+        p = data["position"]
+        return math.hypot(float(p[0]) - float(xy[0]), float(p[1]) - float(xy[1]))
+
     @property
     def node_ids(self) -> list[int]:
         return list(self._ids)
@@ -148,6 +168,10 @@ class InternalKnowledgeGraph:
         if de.ndim != 2 or (de.shape[0] != kp.shape[0] and de.size):
             raise ObservationError(f"{where}: field 'descriptors' must be (K, D) with K = "
                                    f"{kp.shape[0]}, got {de.shape}")
+        fp = np.asarray(getattr(ob, "footprint", np.zeros((0, 2))))
+        if fp.size and (fp.ndim != 2 or fp.shape[1] != 2 or not np.all(np.isfinite(fp))):
+            raise ObservationError(f"{where}: field 'footprint' must be (k, 2) finite "
+                                   f"numbers, got shape {fp.shape}")
 
     def _keypoint_ok(self, ob: InstanceObservation, data: dict[str, Any]) -> tuple[bool, float]:
         a, b = np.asarray(ob.descriptors), data["descriptors"]
@@ -242,7 +266,8 @@ class InternalKnowledgeGraph:
                             descriptors=de, sigma=1, first_seen=stamp, last_seen=stamp,
                             visited=False, score=float(ob.score), seen_from=seen_from,
                             appearance=np.asarray(ob.appearance, np.float32).reshape(-1).copy(),
-                            surround=np.asarray(ob.surround, np.float32).reshape(-1).copy())
+                            surround=np.asarray(ob.surround, np.float32).reshape(-1).copy(),
+                            footprint=_footprint_of(ob))
         self._index_node(nid)
         return nid
 
@@ -277,6 +302,7 @@ class InternalKnowledgeGraph:
             if add.size:  # pixel counts add up: the pixel-weighted mean over the views
                 have = data[key]
                 data[key] = have + add if have.size == add.size else add.copy()
+        data["footprint"] = merge_footprints(data["footprint"], _footprint_of(ob))
         self._xy[self._slot[nid]] = new[:2]
         return float(np.linalg.norm(new[:2] - old[:2]))
 
@@ -359,6 +385,7 @@ class InternalKnowledgeGraph:
                           "score": float(d["score"]),
                           "appearance": _encode(d["appearance"]),
                           "surround": _encode(d["surround"]),
+                          "footprint": _encode(d["footprint"]),
                           "seen_from": None if d["seen_from"] is None
                           else [float(v) for v in d["seen_from"]]})
         edges = [[int(u), int(v), float(e["weight"]), float(e["distance"]),
@@ -424,6 +451,12 @@ class InternalKnowledgeGraph:
                 app, sur = ((_decode(nd[k], f"{w}.{k}").reshape(-1) if k in nd
                              else np.zeros(0, np.float32))  # older files
                             for k in ("appearance", "surround"))
+                fp = (_decode(nd["footprint"], f"{w}.footprint") if "footprint" in nd
+                      else np.zeros((0, 2), np.float32))  # older files
+                if fp.size and (fp.ndim != 2 or fp.shape[1] != 2 or
+                                not np.all(np.isfinite(fp))):
+                    raise IKGFormatError(f"{w}: field 'footprint' must be (k, 2) finite "
+                                         f"numbers, got shape {fp.shape}")
                 ikg.graph.add_node(nid, category=str(nd["category"]), position=pos,
                                    f_ext=f_ext, keypoints=kp, descriptors=de,
                                    sigma=int(nd["sigma"]), first_seen=float(nd["first_seen"]),
@@ -432,7 +465,8 @@ class InternalKnowledgeGraph:
                                    seen_from=None if sf is None else (float(sf[0]),
                                                                       float(sf[1])),
                                    appearance=app.astype(np.float32),
-                                   surround=sur.astype(np.float32))
+                                   surround=sur.astype(np.float32),
+                                   footprint=fp.reshape(-1, 2).astype(np.float32))
             except IKGFormatError:
                 raise
             except (KeyError, TypeError, ValueError, IndexError) as exc:

@@ -39,7 +39,9 @@ A passage the robot has driven through is never closed by the inflation
 
 The goal is approached by the shortest of a few ways (:meth:`Navigator._goal_approach`): the
 first approach ring reached, or a ring within the success radius, at the robot's inflation or
-the narrow one, when that is ``GOAL_APPROACH_SAVING_M`` shorter.
+the narrow one, when that is ``GOAL_APPROACH_SAVING_M`` shorter. The rings are round the
+goal's footprint where it has one (``decision.goal_by_footprint``, :mod:`dgn_ros.core.footprint`),
+else round its centre.
 """
 
 from __future__ import annotations
@@ -57,8 +59,9 @@ from dgn_ros.core.appearance import appearance_similarity
 from dgn_ros.core.astar import astar
 from dgn_ros.core.config import DGNConfig
 from dgn_ros.core.decision import (Decision, DecisionContext, DecisionRule, GoalDescription,
-                                   make_rule, preempting_goal)
+                                   goal_distance, make_rule, preempting_goal)
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
+from dgn_ros.core.footprint import distance_field
 from dgn_ros.core.goal_geometry import (GoalScan, MapLayers, context_anchors, context_share,
                                         goal_scan, scan_fit)
 from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph
@@ -144,11 +147,19 @@ SMALL_GOAL_EXTENT_M = 0.5
 
 
 def _first_ring(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
-                radii: np.ndarray, res: float) -> tuple[list, float, float] | None:
+                radii: np.ndarray, res: float, footprint_field: np.ndarray | None = None
+                ) -> tuple[list, float, float] | None:
     """``(path, cost in cells, radius)`` of A* to the first of the rings ``radii`` (metres)
-    around ``goal`` that can be reached; None when none can."""
+    around ``goal`` that can be reached; None when none can. With ``footprint_field`` (each
+    cell's distance in metres to the goal's footprint points, :func:`distance_field`) the
+    rings are round the footprint, as
+    :meth:`InternalKnowledgeGraph.distance_to_instance` measures it."""
     for r in radii:
-        path, cost = astar(blocked, start, goal, goal_radius=float(r) / res)
+        if footprint_field is None:
+            path, cost = astar(blocked, start, goal, goal_radius=float(r) / res)
+        else:
+            path, cost = astar(blocked, start, goal, goal_distance=footprint_field / res,
+                               goal_radius=float(r) / res)
         if path is not None:
             return path, cost, float(r)
     return None
@@ -587,6 +598,9 @@ class Navigator:
             self.grid = OccupancyGrid.around(x, y, self.cfg.grid)
         tx, ty = decision.target_xy
         self.grid.ensure_contains(min(x, tx), min(y, ty), max(x, tx), max(y, ty))
+        footprint = self._goal_footprint(decision)
+        if footprint is not None:
+            self.grid.ensure_contains(*footprint.min(axis=0), *footprint.max(axis=0))
         blocked = self._blocked((x, y))
         start = self.grid.world_to_cell(x, y)
         goal = self.grid.world_to_cell(tx, ty)
@@ -597,9 +611,11 @@ class Navigator:
                 radii = np.append(radii, p.max_approach_radius_m)
         else:
             radii = np.array([max(p.robot_radius_m, res)])
-        found, inflation = _first_ring(blocked, start, goal, radii, res), None
+        field = None if footprint is None else distance_field(
+            footprint, self.grid.origin, res, self.grid.shape, p.max_approach_radius_m + 0.5)
+        found, inflation = _first_ring(blocked, start, goal, radii, res, field), None
         if decision.is_goal:
-            found, inflation = self._goal_approach(found, blocked, start, goal, (x, y))
+            found, inflation = self._goal_approach(found, blocked, start, goal, (x, y), field)
         if found is None:
             return None
         path, cost, _ = found
@@ -610,10 +626,23 @@ class Navigator:
         return PlannedPath(list(path), path_to_poses(xy), actions, float(cost) * res, decision,
                            (float(xy[-1, 0]), float(xy[-1, 1])), inflation)
 
+    def _goal_footprint(self, decision: Decision) -> np.ndarray | None:
+        """The goal node's footprint points when the goal is measured by them
+        (``decision.goal_by_footprint``) and it has some; None otherwise."""
+        if not (decision.is_goal and self.cfg.decision.goal_by_footprint) or \
+                decision.node_id is None or decision.node_id not in self.ikg.graph:
+            return None
+        fp = self.ikg.node(decision.node_id).get("footprint")
+        return None if fp is None or not len(fp) else np.asarray(fp, np.float64)
+
+    def _goal_distance(self, node_id: int, xy: Sequence[float]) -> float:
+        """How far ``xy`` is from goal node ``node_id`` for Done (decision.goal_distance)."""
+        return goal_distance(self.ikg, self.cfg.decision, node_id, xy)
+
     def _goal_approach(self, found: tuple[list, float, float] | None, blocked: np.ndarray,
                        start: tuple[int, int], goal: tuple[int, int],
-                       xy: tuple[float, float]) -> tuple[tuple[list, float, float] | None,
-                                                         float | None]:
+                       xy: tuple[float, float], field: np.ndarray | None = None
+                       ) -> tuple[tuple[list, float, float] | None, float | None]:
         """The path to the goal: ``(path, cost in cells, ring)`` and its inflation (None:
         the default), from ``found`` (the first approach ring reached at the robot's
         inflation) and three more ways within ``success_radius_m``, in this order: the ring
@@ -643,7 +672,7 @@ class Navigator:
         for grid, inflation, ring in ways:
             if grid is None or not 0 < ring <= success + 1e-9:
                 continue
-            way = _first_ring(grid, start, goal, np.array([ring]), res)
+            way = _first_ring(grid, start, goal, np.array([ring]), res, field)
             if way is not None and (best is None or
                                     (way[1] - best[1]) * res < -GOAL_APPROACH_SAVING_M):
                 best, best_inflation = way, inflation
@@ -966,10 +995,9 @@ class Navigator:
             if dec.is_goal:
                 pos = self.ikg.node(dec.node_id)["position"]
                 success = self.cfg.decision.success_radius_m
-                near = math.hypot(plan.goal_xy[0] - float(pos[0]), plan.goal_xy[1] - float(pos[1])
-                                  ) <= success
+                near = self._goal_distance(dec.node_id, plan.goal_xy) <= success
                 if near and not closest and self._goal_reapproached != dec.node_id and \
-                        math.hypot(pose[0] - float(pos[0]), pose[1] - float(pos[1])) > success:
+                        self._goal_distance(dec.node_id, pose) > success:
                     # the moves of move_step_m ended off the planned cell, beyond the radius
                     # (dev-C's dev-119-0: Done 1.06 m from the chair's node, 1.006 m from the
                     # chair): one more approach from where the robot stands, when it is short
@@ -995,7 +1023,8 @@ class Navigator:
         bowl) said Done 1.05 m from the node, 1.03 m from the bowl; dev-5-1 (a teddy bear)
         1.17 m from the node, 1.00 m from the bear. This searches the places the actions
         themselves reach (:func:`~dgn_ros.core.actions.lattice_moves_within`) for the fewest
-        moves to within ``success_radius_m - GOAL_HOP_MARGIN_M`` of the node, through cells
+        moves to within ``success_radius_m - GOAL_HOP_MARGIN_M`` of the goal (of its
+        footprint with ``decision.goal_by_footprint``, else of its node), through cells
         free at the robot's inflation, else at the thinner one, else through any cell the map
         does not show occupied: the 0.1 m cells of a wall and a table's edge closed a gap
         that the robot fits (dev-64-2), and a move that bumps costs a step, not a metre.
@@ -1014,7 +1043,7 @@ class Navigator:
         pos = self.ikg.node(nid)["position"]
         node_xy = (float(pos[0]), float(pos[1]))
         success = self.cfg.decision.success_radius_m
-        if math.hypot(pose[0] - node_xy[0], pose[1] - node_xy[1]) <= success:
+        if self._goal_distance(nid, pose) <= success:
             return None
         self._goal_hops[nid] = self._goal_hops.get(nid, 0) + 1
         grid = self.grid
@@ -1032,9 +1061,10 @@ class Navigator:
                         return False
                     return not bool(blocked[rc[:, 0], rc[:, 1]].any())
 
-                acts = lattice_moves_within(pose, node_xy, radius, free, p.move_step_m,
-                                            p.rotate_step_deg, p.allow_strafe,
-                                            p.goal_hop_max_moves)
+                acts = lattice_moves_within(
+                    pose, node_xy, radius, free, p.move_step_m, p.rotate_step_deg,
+                    p.allow_strafe, p.goal_hop_max_moves,
+                    distance=lambda x, y: self._goal_distance(nid, (x, y)))
                 if not acts:
                     continue
                 dec = dataclasses.replace(

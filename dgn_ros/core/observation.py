@@ -30,6 +30,9 @@ class InstanceObservation:
             :func:`dgn_ros.core.appearance.colour_histogram`); empty when not computed.
         surround: colour histogram of a ring around the instance's box, the instance left
             out (:func:`dgn_ros.core.appearance.surround_histogram`); empty when not computed.
+        footprint: ``(k, 2)`` float32 floor points of the instance's mask, one per 0.1 m
+            cell, map frame (:func:`dgn_ros.core.footprint.footprint_from_points`); empty when
+            not computed (a box without a mask).
     """
 
     category: str
@@ -42,3 +45,4 @@ class InstanceObservation:
     instance_hint: int = -1
     appearance: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     surround: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    footprint: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.float32))

@@ -77,9 +77,9 @@ from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.nodes.diagnostics import NodeDiagnostics
 from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
 from dgn_ros.nodes.pose_source import RobotPoses, pose_parameters
-from dgn_ros.nodes.ros_conversions import (FrameError, depth_to_metres, image_to_array,
-                                          intrinsics_matrix, pose_matrix, sensor_qos,
-                                          stamp_to_ns, yaw_from_quaternion)
+from dgn_ros.nodes.ros_conversions import (FrameError, depth_to_metres, footprint_from_msg,
+                                          image_to_array, intrinsics_matrix, pose_matrix,
+                                          sensor_qos, stamp_to_ns, yaw_from_quaternion)
 from dgn_ros.nodes.runner import run_node
 from dgn_ros.nodes.service_call import call_with_resend
 
@@ -174,7 +174,8 @@ def observations_from_msg(msg) -> list[InstanceObservation]:
             keypoints=kp, descriptors=desc, stamp=stamp_to_ns(o.stamp) * 1e-9,
             instance_hint=int(o.instance_hint),
             appearance=np.asarray(o.appearance, dtype=np.float32),
-            surround=np.asarray(o.surround, dtype=np.float32)))
+            surround=np.asarray(o.surround, dtype=np.float32),
+            footprint=footprint_from_msg(o.footprint, f"observations[{i}]")))
     return out
 
 

@@ -45,6 +45,7 @@ from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.occupancy import OccupancyGrid
 from dgn_ros.core.vocabulary import coco_to_thor
 from dgn_ros.nodes.parameters import ParameterSpec, declare_parameters
+from dgn_ros.nodes.ros_conversions import footprint_from_msg
 from dgn_ros.nodes.runner import run_node
 
 DEFAULT_SAVE_FILE = "~/.ros/dgn/ikg.json"
@@ -156,7 +157,8 @@ def observation_from_msg(m, stamp_s: float) -> InstanceObservation:
         position=np.array([m.position.x, m.position.y, m.position.z], dtype=np.float64),
         keypoints=kp, descriptors=de, stamp=float(st), instance_hint=int(m.instance_hint),
         appearance=np.asarray(m.appearance, dtype=np.float32),
-        surround=np.asarray(m.surround, dtype=np.float32))
+        surround=np.asarray(m.surround, dtype=np.float32),
+        footprint=footprint_from_msg(m.footprint))
 
 
 def snapshot_msg(mapper: IkgMapper, frame_id: str, stamp):

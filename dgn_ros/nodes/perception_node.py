@@ -359,6 +359,8 @@ class PerceptionNode(Node):
                 "f", np.ascontiguousarray(obs.appearance, np.float32).reshape(-1).tobytes())
             m.surround = array.array(
                 "f", np.ascontiguousarray(obs.surround, np.float32).reshape(-1).tobytes())
+            m.footprint = array.array(
+                "f", np.ascontiguousarray(obs.footprint, np.float32).reshape(-1).tobytes())
             out.observations.append(m)
         return out
 

@@ -120,6 +120,17 @@ def camera_info_from_k(k: np.ndarray, width: int, height: int, stamp=None, frame
     return info
 
 
+def footprint_from_msg(values, what: str = "observation") -> np.ndarray:
+    """An InstanceObservation's ``footprint`` (x0, y0, x1, y1, ...) as ``(k, 2)`` float32;
+    FrameError for an odd count or a non-finite value."""
+    fp = np.asarray(values, dtype=np.float32).reshape(-1)
+    if fp.size % 2:
+        raise FrameError(f"{what}: {fp.size} footprint values, not (x, y) pairs")
+    if not np.all(np.isfinite(fp)):
+        raise FrameError(f"{what}: footprint has a non-finite value")
+    return fp.reshape(-1, 2)
+
+
 def stamp_to_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 

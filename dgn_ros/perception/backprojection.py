@@ -115,6 +115,31 @@ def robust_depth(depth_m: np.ndarray, box_xyxy: Sequence[float], mask: np.ndarra
     return float(np.median(values))
 
 
+def mask_points(depth_m: np.ndarray, mask: np.ndarray, intr: CameraIntrinsics,
+                t_map_camera: np.ndarray, stride: int = 2, trim: float = 0.02) -> np.ndarray:
+    """Map-frame ``(n, 3)`` points of a mask's pixels with valid depth: every ``stride``-th
+    row and column, the nearest and farthest ``trim`` of the depths left out (a mask's edge
+    takes depth from what lies before and behind the object). Empty without valid pixels."""
+    if mask.shape != depth_m.shape:
+        raise DepthImageError(f"mask shape {mask.shape} differs from depth {depth_m.shape}")
+    sub = np.zeros_like(mask, dtype=bool)
+    sub[::stride, ::stride] = mask[::stride, ::stride].astype(bool)
+    ys, xs = np.nonzero(sub)
+    z = depth_m[ys, xs].astype(np.float64)
+    ok = np.isfinite(z) & (z > 0)
+    ys, xs, z = ys[ok], xs[ok], z[ok]
+    if z.size == 0:
+        return np.zeros((0, 3))
+    if trim > 0 and z.size >= 10:
+        lo, hi = np.quantile(z, [trim, 1.0 - trim])
+        keep = (z >= lo) & (z <= hi)
+        ys, xs, z = ys[keep], xs[keep], z[keep]
+    pts = np.stack([(xs + 0.5 - intr.cx) * z / intr.fx, (ys + 0.5 - intr.cy) * z / intr.fy, z],
+                   axis=1)
+    t = np.asarray(t_map_camera, np.float64)
+    return pts @ t[:3, :3].T + t[:3, 3]
+
+
 def backproject(u: float, v: float, z: float, intr: CameraIntrinsics) -> np.ndarray:
     """Pixel (u, v) at depth z (metres along the optical axis) → (3,) point in the optical frame."""
     return np.array([(u - intr.cx) * z / intr.fx, (v - intr.cy) * z / intr.fy, z], np.float64)

@@ -2,7 +2,8 @@
 
 Detector → label mapped to the EKG vocabulary (AI2-THOR types, :func:`coco_to_thor`) → robust
 depth in the box or mask → pinhole back-projection → map frame → keypoints inside the box
-(F_int) and the colour histogram of the mask or box (:mod:`dgn_ros.core.appearance`) → F_ext
+(F_int), the colour histogram of the mask or box (:mod:`dgn_ros.core.appearance`) and, with a
+mask, its floor points, one per cell (:mod:`dgn_ros.core.footprint`) → F_ext
 of every instance of the frame (Eq. 1-2, :func:`external_features`). The same
 object serves the ROS perception node and the in-process evaluation.
 """
@@ -17,10 +18,11 @@ import numpy as np
 
 from dgn_ros.core.appearance import instance_histograms
 from dgn_ros.core.features import external_features
+from dgn_ros.core.footprint import footprint_from_points
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
 from dgn_ros.perception.backprojection import (
-    CameraIntrinsics, backproject, depth_to_metres, robust_depth, to_map)
+    CameraIntrinsics, backproject, depth_to_metres, mask_points, robust_depth, to_map)
 from dgn_ros.perception.config import PerceptionConfig
 from dgn_ros.perception.detectors import Detection, Detector, make_detector
 from dgn_ros.perception.keypoints import KeypointExtractor, Keypoints, make_keypoint_extractor
@@ -112,6 +114,9 @@ class InstancePerception:
                 u = (det.box_xyxy[0] + det.box_xyxy[2]) / 2.0
                 v = (det.box_xyxy[1] + det.box_xyxy[3]) / 2.0
             position = to_map(backproject(u, v, z, self.intrinsics), t_map_camera)
+            footprint = footprint_from_points(
+                mask_points(depth_m, det.mask, self.intrinsics, t_map_camera)) \
+                if det.mask is not None else np.zeros((0, 2), np.float32)
             inside = kps.inside(det.box_xyxy, det.mask) if kps is not None else None
             appearance, surround = instance_histograms(rgb, det.mask, det.box_xyxy,
                                                        self.config.appearance)
@@ -121,7 +126,7 @@ class InstancePerception:
                 descriptors=inside.descriptors if inside is not None else np.zeros(
                     (0, 0), np.float32),
                 stamp=stamp, instance_hint=det.instance_hint, appearance=appearance,
-                surround=surround))
+                surround=surround, footprint=footprint))
         t3 = time.perf_counter()
         fext = self.external_features(observations)
         t4 = time.perf_counter()

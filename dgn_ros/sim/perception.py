@@ -15,6 +15,7 @@ from functools import lru_cache
 import numpy as np
 
 from dgn_ros.core.appearance import instance_histograms
+from dgn_ros.core.footprint import footprint_from_points
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.vocabulary import COCO_TO_THOR, coco_to_thor
 from dgn_ros.perception.backprojection import (CameraIntrinsics, backproject as backproject_pixel,
@@ -128,45 +129,50 @@ def backproject(frame: Frame, mask: np.ndarray, pixel_index: np.ndarray | None =
     return pts_cam @ T[:3, :3].T + T[:3, 3]
 
 
-def observation_position(frame: Frame, det: Detection, max_depth_m: float = 10.0
-                         ) -> np.ndarray | None:
-    """Map-frame centre of a detection, or None without valid depth.
+def observation_geometry(frame: Frame, det: Detection, max_depth_m: float = 10.0
+                         ) -> tuple[np.ndarray | None, np.ndarray]:
+    """Map-frame centre of a detection (None without valid depth) and its footprint.
 
-    With a mask: the median of its back-projected pixels. Box only (onnx mode): the perception
-    module's rule (median valid depth of the box's central half, back-projected at the box
-    centre), as the robot's perception node computes it.
+    With a mask: the median of its back-projected pixels, and their floor points, one per
+    cell (:func:`dgn_ros.core.footprint.footprint_from_points`). Box only (onnx mode): the
+    perception module's rule (median valid depth of the box's central half, back-projected at
+    the box centre), as the robot's perception node computes it, and no footprint (a box
+    holds its background too).
     """
+    none = np.zeros((0, 2), np.float32)
     if det.mask is not None:
         pts = backproject(frame, det.mask, det.pixel_index)
-        return np.median(pts, axis=0) if len(pts) else None
+        if not len(pts):
+            return None, none
+        return np.median(pts, axis=0), footprint_from_points(pts)
     depth = depth_to_metres(frame.depth_m, "32FC1", min_m=0.05, max_m=max_depth_m)
     z = robust_depth(depth, det.bbox)
     if z is None:
-        return None
+        return None, none
     h, w = frame.depth_m.shape
     intr = CameraIntrinsics.from_k(np.asarray(frame.K).ravel().tolist(), w, h)
     u, v = (det.bbox[0] + det.bbox[2]) / 2.0, (det.bbox[1] + det.bbox[3]) / 2.0
-    return to_map(backproject_pixel(u, v, z, intr), frame.T_map_camera)
+    return to_map(backproject_pixel(u, v, z, intr), frame.T_map_camera), none
 
 
 def to_observations(frame: Frame, detections: list[Detection],
                     extractor: KeypointExtractor | None = None,
                     max_depth_m: float = 10.0, appearance: bool = False
                     ) -> list[InstanceObservation]:
-    """Lift detections to :class:`InstanceObservation` (centre from depth, see
-    :func:`observation_position`). With an extractor, each observation's F_int is the frame's
+    """Lift detections to :class:`InstanceObservation` (centre and footprint from depth, see
+    :func:`observation_geometry`). With an extractor, each observation's F_int is the frame's
     keypoints inside its box and mask (extracted once per frame); without, they stay empty.
     With ``appearance``, each carries the colour histogram of its mask (box in onnx mode) and
     of the ring around it."""
     kps = extractor.extract(frame.rgb) if extractor is not None and detections else None
     out = []
     for det in detections:
-        position = observation_position(frame, det, max_depth_m)
+        position, footprint = observation_geometry(frame, det, max_depth_m)
         if position is None:
             continue
         ob = InstanceObservation(category=det.category, score=det.score, bbox=det.bbox,
                                  position=position, stamp=frame.stamp,
-                                 instance_hint=det.instance_hint)
+                                 instance_hint=det.instance_hint, footprint=footprint)
         if kps is not None:
             inside = kps.inside(det.bbox, det.mask)
             ob.keypoints, ob.descriptors = inside.points, inside.descriptors

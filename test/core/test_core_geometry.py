@@ -195,6 +195,10 @@ def test_lattice_moves_within_hand_cases():
     end = _end((0, 0, 0), acts)
     assert len(acts) == 2 and "MoveAhead" in acts and math.hypot(end[0] - 1, end[1]) <= 0.8
     assert lattice_moves_within((0, 0, 0), (1.0, 0), 0.8, lambda a, b: False) is None
+    # by a distance of its own (a goal's footprint: here a wall of points at x = 2 m)
+    to_wall = lambda x, y: abs(2.0 - x)
+    assert lattice_moves_within((0, 0, 0), (2.0, 5.0), 0.9, free, max_moves=5,
+                                distance=to_wall) == ["MoveAhead"] * 5
 
 
 @settings(max_examples=40, deadline=None)

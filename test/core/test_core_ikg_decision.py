@@ -1270,10 +1270,12 @@ def test_a_robot_that_stops_short_of_the_goal_approaches_it_once_more(
     ``REAPPROACH_MAX_STEPS`` 0 the robot says Done where it stands (a way round a large goal
     it may already be within 1 m of), unless the goal image's depth shows the goal small
     (``goal_extent_m``: its visible spread), when a way up to ``REAPPROACH_SMALL_GOAL_MAX_M``
-    is taken (dev-C's dev-32-0, a teddy bear: a Done 1.13 m from its node failed)."""
+    is taken (dev-C's dev-32-0, a teddy bear: a Done 1.13 m from its node failed). The goal
+    hop, which would take the last moves too, is off here."""
     monkeypatch.setattr(navigator_module, "REAPPROACH_MAX_STEPS", max_steps)
     pillow, same = (3.0, 0.0, 0.4), np.array([1.0, 0.0, 0.0, 0.0], np.float32)
-    nav = Navigator(load_config(overrides={"navigator.scan_at_start": False}), ekg)
+    nav = Navigator(load_config(overrides={"navigator.scan_at_start": False,
+                                           "planning.goal_hop_max_moves": 0}), ekg)
     nav.set_goal(GoalDescription("Pillow", appearance=same))
     if goal_extent_m is not None:
         # what the navigator lays flat from a goal image with depth on its first camera pose

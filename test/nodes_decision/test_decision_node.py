@@ -179,8 +179,11 @@ def test_observation_array_conversion():
     o.stamp.sec = 3
     o.appearance = [0.0, 7.0, 2.0]
     o.surround = [4.0]
+    o.footprint = [1.05, 2.05, 1.15, 2.05]
     arr.observations.append(o)
     (ob,) = observations_from_msg(arr)
+    assert ob.footprint.dtype == np.float32 and ob.footprint.shape == (2, 2)
+    assert np.allclose(ob.footprint[1], [1.15, 2.05])
     assert ob.appearance.dtype == np.float32 and list(ob.appearance) == [0.0, 7.0, 2.0]
     assert ob.surround.dtype == np.float32 and list(ob.surround) == [4.0]
     assert ob.category == "Chair" and ob.bbox == (1.0, 2.0, 3.0, 4.0)
@@ -189,6 +192,13 @@ def test_observation_array_conversion():
     assert ob.descriptors[2, 3] == 11.0
     o.descriptor_size = 5
     with pytest.raises(FrameError, match="12 descriptor values for 3 keypoints x 5"):
+        observations_from_msg(arr)
+    o.descriptor_size = 4
+    o.footprint = [1.0, 2.0, 3.0]
+    with pytest.raises(FrameError, match=r"observations\[0\]: 3 footprint values, not"):
+        observations_from_msg(arr)
+    o.footprint = [1.0, float("nan")]
+    with pytest.raises(FrameError, match="footprint has a non-finite value"):
         observations_from_msg(arr)
 
 

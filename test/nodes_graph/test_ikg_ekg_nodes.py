@@ -11,6 +11,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 from ros_procs import tool
 
 PEER = Path(__file__).with_name("graph_peer.py")
@@ -201,3 +203,11 @@ def test_observation_message_keeps_the_colour_histogram():
     assert ob.stamp == 2.5 and list(ob.appearance) == [1.0, 0.0, 5.0]
     assert ob.appearance.dtype == np.float32 == ob.surround.dtype
     assert list(ob.surround) == [2.0, 3.0]
+    assert ob.footprint.shape == (0, 2)
+    m.footprint = [0.05, 0.15, 0.25, 0.15]
+    ob = observation_from_msg(m, 2.5)
+    assert ob.footprint.dtype == np.float32
+    assert np.allclose(ob.footprint, [[0.05, 0.15], [0.25, 0.15]])
+    m.footprint = [0.05]
+    with pytest.raises(ValueError, match="1 footprint values, not"):
+        observation_from_msg(m, 2.5)

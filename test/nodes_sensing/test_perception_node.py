@@ -70,6 +70,11 @@ def test_ground_truth_observations_from_sim_and_goal_description(ros_env, procs,
             err = float(np.linalg.norm(p - inst.centre))
             errors.append(err)
             assert err <= 0.5 * float(np.linalg.norm(inst.size)) + 0.3, (inst.object_type, err)
+            # ... and so does its footprint: floor points of the mask, one per cell
+            fp = np.asarray(o.footprint, np.float64).reshape(-1, 2)
+            assert len(fp) > 0 and len(o.footprint) % 2 == 0
+            off = np.linalg.norm(fp - inst.centre[:2], axis=1).max()
+            assert off <= 0.5 * float(np.linalg.norm(inst.size)) + 0.3, (inst.object_type, off)
     assert errors and float(np.median(errors)) < 0.75
     probe.spin_until(lambda: diagnostic_value(probe, "perception_node", "frame_ms_median"),
                      what="per-frame latency on /diagnostics")

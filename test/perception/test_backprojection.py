@@ -7,7 +7,7 @@ import pytest
 
 from dgn_ros.perception.backprojection import (
     CameraIntrinsics, DepthImageError, backproject, camera_pose_in_map, depth_to_metres,
-    pose_matrix, robust_depth, to_map)
+    mask_points, pose_matrix, robust_depth, to_map)
 
 
 def test_16uc1_millimetres_and_32fc1_metres_agree():
@@ -58,3 +58,24 @@ def test_pose_matrix_matches_yaw_rotation():
     assert (intr.fx, intr.cy) == (525, 239.5)
     with pytest.raises(ValueError):
         CameraIntrinsics.from_k([1, 2, 3], 640, 480)
+
+
+def test_mask_points_leave_out_holes_and_the_edges_depth_outliers():
+    """The points a footprint is made of: the mask's pixels with valid depth, every
+    stride-th, in the map frame; a few edge pixels that took the depth of what stands before
+    or behind the object are trimmed away."""
+    intr = CameraIntrinsics(100, 100, 50, 50, 100, 100)
+    d = np.full((100, 100), 4.0, np.float32)
+    d[30:70, 30:70] = 2.0
+    d[40:44, 40:44] = np.nan                        # a hole
+    d[30, 30:36] = 0.5                              # edge pixels with a nearer object's depth
+    mask = np.zeros_like(d, bool)
+    mask[30:70, 30:70] = True
+    t = camera_pose_in_map(0.0, 0.0, 0.0, height=1.0)   # optical z -> map +x
+    pts = mask_points(d, mask, intr, t, stride=2)
+    assert len(pts) == 20 * 20 - 4 - 3 and np.isfinite(pts).all()   # hole, edge pixels
+    np.testing.assert_allclose(pts[:, 0], 2.0)      # all 2 m ahead: the 0.5 m pixels trimmed
+    assert np.abs(pts[:, 1]).max() <= 0.4 + 1e-9    # +-20 px at 2 m
+    assert mask_points(np.full_like(d, np.nan), mask, intr, t).shape == (0, 3)
+    with pytest.raises(DepthImageError, match="mask shape"):
+        mask_points(d, mask[:10], intr, t)

@@ -2,6 +2,7 @@ import gzip
 import json
 
 import cv2
+import numpy as np
 import pytest
 
 from dgn_ros.paths import data_dir
@@ -52,6 +53,11 @@ def test_ground_truth_and_noisy_perception():
         # visible front face at x = 2.75; the median point lies on it, centred in y
         assert obs[0].position[0] == pytest.approx(2.75, abs=0.02)
         assert obs[0].position[1] == pytest.approx(2.0, abs=0.05)
+        # the floor points of the mask, one per cell, lie under the box (x 2.75-3.25, y 1.75-2.25)
+        fp = obs[0].footprint
+        assert fp.shape[1] == 2 and len(fp) >= 3
+        assert fp[:, 0].min() == pytest.approx(2.75, abs=0.01)
+        assert (fp[:, 0] <= 3.25 + 1e-3).all() and (np.abs(fp[:, 1] - 2.0) <= 0.25 + 1e-3).all()
         assert NoisyPerception(sim.instances, PerceptionConfig(miss_rate=1.0)).detect(frame) == []
         noisy = NoisyPerception(sim.instances, PerceptionConfig(false_positive_rate=5.0), seed=1)
         fps = [d for _ in range(5) for d in noisy.detect(frame) if d.instance_hint == -1]

@@ -116,6 +116,7 @@ def test_onnx_perception_detects_boxes_without_ground_truth():
         truth = [i.centre for i in sim.instances.values() if i.object_type == "Bed"]
         assert min(np.linalg.norm(np.asarray(c[:2]) - bed.position[:2]) for c in truth) < 1.5
         assert bed.keypoints.shape[0] > 0  # F_int inside the box
+        assert bed.footprint.shape == (0, 2)  # a box holds its background: no footprint
         goal = goal_description(frame, per, min_keypoints=1)
         assert goal.category == "Bed" and goal.descriptors.shape[0] > 0
 
