@@ -91,6 +91,15 @@ def _bed(xyz=(3.0, 0.0, 0.3), cells=None):
     return InstanceObservation("Bed", 0.9, (0, 0, 1, 1), np.array(xyz, float), footprint=fp)
 
 
+def _free_room(origin, shape):
+    """A 0.1 m grid at ``origin`` of ``shape`` (rows, cols), every cell seen free."""
+    grid = OccupancyGrid(0.1, origin, shape)
+    xs, ys = np.meshgrid(np.arange(origin[0] + 0.05, origin[0] + shape[1] * 0.1 - 0.05, 0.05),
+                         np.arange(origin[1] + 0.05, origin[1] + shape[0] * 0.1 - 0.05, 0.05))
+    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    return grid
+
+
 def _box_points(x0, x1, y0, y1):
     xs, ys = np.meshgrid(np.arange(x0 + 0.02, x1, 0.05), np.arange(y0 + 0.02, y1, 0.05))
     return footprint_from_points(np.stack([xs.ravel(), ys.ravel()], 1))
@@ -131,9 +140,7 @@ def _drive_to_the_bed(ekg, by_footprint: bool, seen_cells):
                                            "navigator.scan_at_start": False,
                                            "navigator.look_before_done": False}), ekg)
     nav.set_goal(GoalDescription("Bed"))
-    grid = OccupancyGrid(0.1, (-2.0, -3.0), (60, 80))
-    xs, ys = np.meshgrid(np.arange(-1.95, 5.95, 0.05), np.arange(-2.95, 2.95, 0.05))
-    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    grid = _free_room((-2.0, -3.0), (60, 80))
     bx, by = np.meshgrid(np.arange(2.0, 4.0, 0.05), np.arange(-0.8, 0.8, 0.05))
     for _ in range(5):
         grid.mark_obstacles(np.stack([bx.ravel(), by.ravel()], 1))
@@ -171,9 +178,7 @@ def test_the_goal_is_approached_and_done_said_by_its_footprint(ekg):
 def test_a_plan_to_the_goal_ends_within_the_success_radius_of_its_footprint(ekg):
     nav = Navigator(load_config(), ekg)
     nav.set_goal(GoalDescription("Bed"))
-    grid = OccupancyGrid(0.1, (-2.0, -3.0), (60, 80))
-    xs, ys = np.meshgrid(np.arange(-1.95, 5.95, 0.05), np.arange(-2.95, 2.95, 0.05))
-    grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
+    grid = _free_room((-2.0, -3.0), (60, 80))
     nav.grid = grid
     (nid,) = nav.ikg.add_observations([_bed(cells=_box_points(2.0, 4.0, -0.8, 0.8))])
     plan = nav.plan((0.0, 0.0, 0.0), Decision("instance", nid, (3.0, 0.0), is_goal=True))
@@ -194,10 +199,7 @@ def test_the_goal_hop_moves_to_within_the_success_radius_of_the_footprint(ekg):
                                                "decision.goal_by_footprint": by_footprint,
                                                "navigator.scan_at_start": False}), ekg)
         nav.set_goal(GoalDescription("Bed"))
-        grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 60))
-        xs, ys = np.meshgrid(np.arange(-1.95, 3.95, 0.05), np.arange(-1.95, 1.95, 0.05))
-        grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
-        nav.grid = grid
+        nav.grid = _free_room((-2.0, -2.0), (40, 60))
         seen = [_bed(xyz=(1.3, 0.0, 0.4), cells=_box_points(1.05, 1.6, -0.2, 0.2))]
         nav.observe(seen, robot_pose_xyyaw=(0.0, 0.0, 0.0))
         (nid,) = nav.ikg.nodes_of("Bed")
