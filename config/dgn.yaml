@@ -54,6 +54,11 @@ decision:                         # Sec. III-B
   goal_min_appearance: 0.3        # colour-histogram similarity (Bhattacharyya) for the goal; 0: off
   goal_min_surround: 0.6          # the same for the ring around it (tells copies of an asset apart); 0: off
   goal_min_surround_sole: 0.0     # ... or this for the one goal-category node while it is alone (a second withdraws it); 0: off (0.45 lost on holdout)
+  goal_surround_min_coverage: 0.25  # goal_min_surround applies when the goal image holds this share of the goal's ring; 0: always
+  goal_min_surround_clipped: 0.3  # ... else this bar (a fridge filling the goal image: its ring a strip at the edges); 0: no test
+  goal_min_surround_placed: 0.4   # goal image depth: the surround bar for a look-alike whose place vouches for it; 0: off
+  goal_placed_min_fit: 0.5        # ... its place fits the goal image's layout this well
+  goal_placed_min_context: 0.8    # ... and this share of the goal image's other objects stand round it (when known)
   guess_reserve_steps: 80         # this few steps left: take the best unconfirmed goal candidate; 0: off
   goal_geometry_margin: 0.1       # goal image depth: a node whose place fits its layout this much worse than another's is not the goal; 0: off
   goal_geometry_min_fit: -1.5     # ... and one whose place fits it worse than this, even alone; -1.5: off

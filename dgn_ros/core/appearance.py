@@ -104,6 +104,31 @@ def surround_histogram(rgb: np.ndarray, mask: np.ndarray | None,
                           sel.astype(np.uint8))
 
 
+def surround_coverage(box_xyxy: tuple[float, float, float, float] | None, width: int,
+                      height: int, ring: float = SURROUND_RING) -> float:
+    """The share of an instance's surround ring (:func:`surround_histogram`'s region, the box
+    grown by ``ring`` times its width and height on every side, less the box) that lies inside
+    a ``width`` x ``height`` image, in [0, 1]; 1 with no box (nothing to judge).
+
+    A goal image taken from within a metre of a fridge, a television or a bed is mostly the
+    goal: its ring is clipped to a strip at the image's edges (0.01 for a fridge filling the
+    frame), and a histogram of that strip says little about the room the robot's views of the
+    same fridge show round it (their rings hold the wall, the floor and the counters beside
+    it). ``decision.goal_surround_min_coverage`` leaves the surround test out for such a goal.
+    """
+    if box_xyxy is None:
+        return 1.0
+    x0, y0, x1, y1 = (float(v) for v in box_xyxy)
+    bw, bh = x1 - x0 + 1.0, y1 - y0 + 1.0
+    if not (bw > 0 and bh > 0) or width <= 0 or height <= 0:
+        return 1.0
+    full = (1.0 + 2.0 * ring) ** 2 * bw * bh - bw * bh
+    ox0, oy0 = max(x0 - ring * bw, 0.0), max(y0 - ring * bh, 0.0)
+    ox1, oy1 = min(x1 + ring * bw, width - 1.0), min(y1 + ring * bh, height - 1.0)
+    inside = max(ox1 - ox0 + 1.0, 0.0) * max(oy1 - oy0 + 1.0, 0.0) - bw * bh
+    return float(min(max(inside / full, 0.0), 1.0)) if full > 0 else 1.0
+
+
 def instance_histograms(rgb: np.ndarray, mask: np.ndarray | None,
                         box_xyxy: tuple[float, float, float, float] | None,
                         enabled: bool = True) -> tuple[np.ndarray, np.ndarray]:

@@ -174,6 +174,22 @@ class DecisionConfig:
     #: dev sets and lost SR and SPL on holdout, whose houses hold more copies (stop 29 in
     #: ``docs/results.md``).
     goal_min_surround_sole: float = field(default=0.0, metadata=value_range(0.0, 1.0))
+    #: ``goal_min_surround`` applies when the goal image holds at least this share of the
+    #: ring round the goal (:func:`dgn_ros.core.appearance.surround_coverage`); below it (a
+    #: fridge, a bed, a television filling the goal image from within a metre: the ring is a
+    #: strip at the image's edges, unlike the ring the robot sees round it) the bar is
+    #: ``goal_min_surround_clipped``; 0: ``goal_min_surround`` always.
+    goal_surround_min_coverage: float = field(default=0.25, metadata=value_range(0.0, 1.0))
+    #: ... the surround bar for such a goal (0: no surround test for it).
+    goal_min_surround_clipped: float = field(default=0.3, metadata=value_range(0.0, 1.0))
+    #: With the goal image's depth: the surround bar for a look-alike node (it passes the
+    #: keypoint and appearance tests) whose place vouches for it: its place fits the goal
+    #: image's layout at least ``goal_placed_min_fit`` (``scan_fit``) and at least
+    #: ``goal_placed_min_context`` of the goal image's other objects stand round it where the
+    #: goal image shows them (not judged while their places are unknown); 0: off.
+    goal_min_surround_placed: float = field(default=0.4, metadata=value_range(0.0, 1.0))
+    goal_placed_min_fit: float = field(default=0.5, metadata=value_range(-1.5, 1.0))
+    goal_placed_min_context: float = field(default=0.8, metadata=value_range(0.0, 1.0))
     #: With a step budget: once this few decisions are left, the best unconfirmed
     #: goal-category node is taken as the goal instead of exploring on (0: only when nothing
     #: is left to explore).

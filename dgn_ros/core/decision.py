@@ -25,7 +25,8 @@ Both rules share the goal test and the exploration fallback:
 * the goal is *matched* by a goal-category node whose keypoints match the goal image
   (``goal_min_matches`` and ``goal_min_match_degree``), whose colour histogram resembles
   the goal's (``goal_min_appearance``) and whose surroundings do (``goal_min_surround``, or
-  ``goal_min_surround_sole`` for the one goal-category node while it is alone), each
+  ``goal_min_surround_sole`` for the one goal-category node while it is alone, or
+  ``goal_min_surround_clipped`` for a goal filling its image: :func:`goal_surround_bar`), each
   test applied when both sides carry the feature; with the goal image's depth, a node whose
   place fits the goal image's layout ``goal_geometry_margin`` worse than another look-alike's
   (or worse than ``goal_geometry_min_fit``) is not confirmed (the place test,
@@ -86,6 +87,9 @@ class GoalDescription:
     #: the goal image's depth and where the goal is in it (``goal_geometry_margin``); None:
     #: an RGB goal image
     geometry: GoalImageGeometry | None = None
+    #: the share of the ring round the goal that the goal image holds
+    #: (:func:`~dgn_ros.core.appearance.surround_coverage`): 1 when not known
+    surround_coverage: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.category, str) or not self.category:
@@ -95,6 +99,11 @@ class GoalDescription:
         self.descriptors = d if d.ndim == 2 else d.reshape(0, 0)
         self.appearance = np.asarray(self.appearance, dtype=np.float32).reshape(-1)
         self.surround = np.asarray(self.surround, dtype=np.float32).reshape(-1)
+        cov = float(self.surround_coverage)
+        if not 0.0 <= cov <= 1.0:   # NaN fails too
+            raise ValueError(f"GoalDescription.surround_coverage must be in [0, 1], got "
+                             f"{self.surround_coverage!r}")
+        self.surround_coverage = cov
 
 
 @dataclass
@@ -178,7 +187,8 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     Three tests, each applied only when both the goal and the node carry its feature: keypoints
     (``goal_min_matches`` matches with a match degree of at least ``goal_min_match_degree``),
     appearance (colour-histogram similarity of at least ``goal_min_appearance``; 0 turns the
-    test off) and surround (the same for the ring around the instance, ``goal_min_surround``:
+    test off) and surround (the same for the ring around the instance, ``goal_min_surround``
+    or for a goal filling its image ``goal_min_surround_clipped`` (:func:`goal_surround_bar`):
     tells copies of one asset in different rooms apart; the one goal-category node - when
     no other is in the IKG but those left out as unreachable - needs only
     ``goal_min_surround_sole``: with no other instance in sight the test guards only
@@ -195,7 +205,7 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     goal = ctx.goal
     gd = goal.descriptors
     use_app = ctx.cfg.goal_min_appearance > 0 and goal.appearance.size > 0
-    use_surround = ctx.cfg.goal_min_surround > 0 and goal.surround.size > 0
+    surround_bar = goal_surround_bar(goal, ctx.cfg)
     for nid in ctx.ikg.nodes_of(goal.category):
         if nid in ctx.excluded:
             continue
@@ -215,17 +225,68 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
         if ok:
             alike.append(nid)
         sim = appearance_similarity(goal.surround, data.get("surround", ())) \
-            if use_surround else None
+            if surround_bar > 0 else None
         if sim is not None:
             degrees.append(sim)
             surrounds[nid] = sim
-            ok &= sim >= ctx.cfg.goal_min_surround
+            ok &= sim >= surround_bar
         out[nid] = (float(np.mean(degrees)) if degrees else 0.0, bool(ok))
     sole = ctx.cfg.goal_min_surround_sole
     if sole > 0 and len(out) == 1 and len(alike) == 1 and \
             surrounds.get(alike[0], -1.0) >= sole:
         out[alike[0]] = (out[alike[0]][0], True)
+    out = _placed_surround(ctx, out, alike, surrounds)
     return _context_test(ctx, _place_test(ctx, out, alike))
+
+
+def _placed_surround(ctx: DecisionContext, out: dict[int, tuple[float, bool]],
+                     alike: list[int], surrounds: dict[int, float]
+                     ) -> dict[int, tuple[float, bool]]:
+    """Confirm a look-alike node (it passes the keypoint and appearance tests) whose surround
+    fell short of the bar but reaches ``goal_min_surround_placed``, when the goal image's
+    depth vouches for its place: the layout fits at least ``goal_placed_min_fit``
+    (:func:`~dgn_ros.core.goal_geometry.scan_fit`) and at least ``goal_placed_min_context``
+    of the goal image's other objects stand where it shows them round it (or their places
+    are not known). The ring round a small goal seen from afar in other light falls short of
+    the goal image's: a bowl on a counter, seen from 0.8 m with colours 0.94, its place 0.84
+    and its company 0.95 like the goal image's, had 0.53 for its ring and was taken only as
+    the best guess 75 m later (dev-D's dev-0-2). Another bowl on a counter alike (place 0.89)
+    had 0.22 (dev-19-2): the ring still has a say. The place test still ranks the look-alikes
+    confirmed; 0: off."""
+    bar = ctx.cfg.goal_min_surround_placed
+    if bar <= 0 or ctx.goal_fit is None:
+        return out
+    result = dict(out)
+    for nid in alike:
+        if result[nid][1] or surrounds.get(nid, -1.0) < bar:
+            continue
+        share = ctx.goal_context(nid) if ctx.goal_context is not None else None
+        if (share is None or share >= ctx.cfg.goal_placed_min_context) and \
+                ctx.goal_fit(nid) >= ctx.cfg.goal_placed_min_fit:
+            result[nid] = (result[nid][0], True)
+    return result
+
+
+def goal_surround_bar(goal: GoalDescription, cfg: DecisionConfig) -> float:
+    """The surround similarity a goal node needs (0: no surround test): ``goal_min_surround``,
+    or ``goal_min_surround_clipped`` when the goal image holds less than
+    ``goal_surround_min_coverage`` of the ring round the goal
+    (:func:`~dgn_ros.core.appearance.surround_coverage`); 0 when the goal has no surround
+    histogram or ``goal_min_surround`` is 0.
+
+    The ring of a goal that fills its image is a strip at the image's edges, unlike the ring
+    the robot's views show round it: at 0.6, a fridge filling the goal image (0.52 from the
+    robot's view at 0.8 m, 0.88 for its own colours) was left for a search of the whole
+    house (dev-D's dev-110-1: 56 m driven, 4.5 m with the lower bar). Some of the strip still
+    speaks, so the clipped bar is lowered rather than dropped: beds in another bedroom had
+    0.10 and 0.08 (dev-31-2, dev-16-1), dining tables in another room 0.24 and 0.28
+    (dev-91-0, dev-82-1), the television and the fridge that were the goals 0.43 and 0.52
+    (dev-14-2, dev-110-1)."""
+    if cfg.goal_min_surround <= 0 or goal.surround.size == 0:
+        return 0.0
+    if goal.surround_coverage >= cfg.goal_surround_min_coverage:
+        return cfg.goal_min_surround
+    return cfg.goal_min_surround_clipped
 
 
 def _context_test(ctx: DecisionContext, out: dict[int, tuple[float, bool]]

@@ -59,7 +59,8 @@ from dgn_ros.core.appearance import appearance_similarity
 from dgn_ros.core.astar import astar
 from dgn_ros.core.config import DGNConfig
 from dgn_ros.core.decision import (Decision, DecisionContext, DecisionRule, GoalDescription,
-                                   goal_distance, make_rule, preempting_goal)
+                                   goal_distance, goal_surround_bar, make_rule,
+                                   preempting_goal)
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
 from dgn_ros.core.footprint import distance_field
 from dgn_ros.core.goal_geometry import (GoalScan, MapLayers, context_anchors, context_share,
@@ -256,8 +257,7 @@ class Navigator:
         ``guess_reserve_steps`` needs it)."""
         self.max_steps = max_steps
         cat = coco_to_thor(goal.category, set(self.ekg.categories)) or goal.category
-        self.goal = GoalDescription(cat, goal.keypoints, goal.descriptors, goal.appearance,
-                                    goal.surround, goal.geometry)
+        self.goal = dataclasses.replace(goal, category=cat)
         self._goal_scan = None
         self._goal_fits = {}
         self._goal_context_shares = {}
@@ -926,12 +926,12 @@ class Navigator:
         ``goal_min_surround``. A best guess (not confirmed) is not."""
         d = self.cfg.decision
         if decision is None or not decision.confirmed or d.goal_min_surround_sole <= 0 or \
-                self.goal is None or self.goal.surround.size == 0 or \
+                self.goal is None or goal_surround_bar(self.goal, d) <= 0 or \
                 decision.node_id not in self.ikg.graph:
             return False
         sim = appearance_similarity(self.goal.surround,
                                     self.ikg.node(decision.node_id).get("surround", ()))
-        return sim is not None and sim < d.goal_min_surround
+        return sim is not None and sim < goal_surround_bar(self.goal, d)
 
     def _full_circle_turns(self) -> int:
         return max(1, int(round(360.0 / self.cfg.planning.rotate_step_deg)))

@@ -68,6 +68,7 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from dgn_ros.core.appearance import surround_coverage
 from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.decision import GoalDescription
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
@@ -398,13 +399,8 @@ class DecisionNode(Node):
         nav.reset()
         self.resume_ikg(nav)
         max_steps = int(goal.max_steps) or p["max_steps"]
-        nav.set_goal(GoalDescription(
-            category,
-            keypoints if p["use_goal_keypoints"] else np.zeros((0, 2), np.float32),
-            descriptors if p["use_goal_keypoints"] else np.zeros((0, 0), np.float32),
-            appearance if p["use_goal_appearance"] else np.zeros(0, np.float32),
-            surround if p["use_goal_appearance"] else np.zeros(0, np.float32),
-            geometry), max_steps)
+        nav.set_goal(self.goal_description(goal, category, keypoints, descriptors, appearance,
+                                           surround, box, geometry), max_steps)
         self.get_logger().info(f"goal: {nav.goal.category}")
         if geometry is not None:
             h, w = geometry.depth_m.shape
@@ -517,6 +513,25 @@ class DecisionNode(Node):
         self.get_logger().warning(f"{reason}; using goal_category '{fallback}'")
         return (fallback, np.zeros((0, 2), np.float32), np.zeros((0, 0), np.float32),
                 np.zeros(0, np.float32), np.zeros(0, np.float32), None, None, ())
+
+    def goal_description(self, goal, category: str, keypoints: np.ndarray,
+                         descriptors: np.ndarray, appearance: np.ndarray, surround: np.ndarray,
+                         box: tuple[float, ...] | None,
+                         geometry: GoalImageGeometry | None) -> GoalDescription:
+        """The goal as the navigator takes it, from describe_goal's parts: the keypoints and
+        the colour histograms only where ``use_goal_keypoints`` and ``use_goal_appearance``
+        allow them, and the share of the ring round the goal's box that the goal image holds
+        (``surround_coverage``: a goal filling its image is not judged by its surround,
+        ``decision.goal_surround_min_coverage``)."""
+        p = self.params
+        return GoalDescription(
+            category,
+            keypoints if p["use_goal_keypoints"] else np.zeros((0, 2), np.float32),
+            descriptors if p["use_goal_keypoints"] else np.zeros((0, 0), np.float32),
+            appearance if p["use_goal_appearance"] else np.zeros(0, np.float32),
+            surround if p["use_goal_appearance"] else np.zeros(0, np.float32),
+            geometry,
+            surround_coverage(box, goal.goal_image.width, goal.goal_image.height))
 
     def goal_geometry(self, goal, box: tuple[float, ...] | None,
                       mask_msg=None, context=()) -> GoalImageGeometry | None:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from dgn_ros.core.appearance import instance_histograms
+from dgn_ros.core.appearance import instance_histograms, surround_coverage
 from dgn_ros.core.config import load_config as load_dgn_config
 from dgn_ros.core.decision import GoalDescription
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
@@ -103,6 +103,7 @@ def goal_description(frame: Frame, perception, min_keypoints: int = 1,
     category = det.category
     appearance, surround = instance_histograms(frame.rgb, det.mask, det.bbox,
                                                perception.config.appearance)
+    coverage = surround_coverage(det.bbox, frame.rgb.shape[1], frame.rgb.shape[0])
     context = tuple(GoalContextObject(d.category, d.bbox, d.mask) for d in others)
     geometry = GoalImageGeometry(frame.depth_m, frame.K, det.bbox, det.mask, context) \
         if use_depth else None
@@ -110,9 +111,9 @@ def goal_description(frame: Frame, perception, min_keypoints: int = 1,
     kps = keypoints_of(frame, det, extractor) if extractor is not None else None
     if kps is None or len(kps) < min_keypoints:
         return GoalDescription(category, appearance=appearance, surround=surround,
-                               geometry=geometry)
+                               geometry=geometry, surround_coverage=coverage)
     return GoalDescription(category, kps.points, kps.descriptors, appearance, surround,
-                           geometry)
+                           geometry, coverage)
 
 
 _MIN_GOAL_PIXELS = 20

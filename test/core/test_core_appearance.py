@@ -177,6 +177,77 @@ def test_surround_tells_copies_of_one_asset_apart_and_is_kept_by_the_ikg(tmp_pat
         load_config(overrides={"decision.goal_min_surround": -0.1})
 
 
+def test_surround_coverage_is_the_share_of_the_ring_inside_the_image():
+    from dgn_ros.core.appearance import surround_coverage
+
+    # a 10 x 10 box in the middle of a 60 x 60 image: its 30 x 30 ring region is all inside
+    assert surround_coverage((25, 25, 34, 34), 60, 60) == pytest.approx(1.0)
+    # in the corner: 20 x 20 of the 30 x 30 region inside, the box (100) left out of both
+    assert surround_coverage((0, 0, 9, 9), 60, 60) == pytest.approx((400 - 100) / 800)
+    # a narrower ring reaches less far: the corner box keeps 15 x 15 of its 20 x 20
+    assert surround_coverage((0, 0, 9, 9), 60, 60, ring=0.5) == pytest.approx(
+        (225 - 100) / 300)
+    # a goal filling the image leaves no ring; no box, or no image, judges nothing
+    assert surround_coverage((0, 0, 59, 59), 60, 60) == pytest.approx(0.0)
+    assert surround_coverage(None, 60, 60) == 1.0
+    assert surround_coverage((0, 0, 9, 9), 0, 0) == 1.0
+    # a box wider than it is tall across the whole width: only the strips above and below
+    cov = surround_coverage((0, 20, 59, 29), 60, 60)
+    assert cov == pytest.approx((60 * 30 - 600) / (180 * 30 - 600))
+
+
+def test_a_goal_filling_its_image_gets_the_lower_surround_bar():
+    """The surround bar is goal_min_surround_clipped when the goal image holds less than
+    goal_surround_min_coverage of the ring: a fridge filling the goal image was refused
+    from 0.8 m by a strip of it (dev-110-1)."""
+    red, green, blue = (np.zeros(HISTOGRAM_SIZE, np.float32) for _ in range(3))
+    red[0], green[50], blue[100] = 50, 50, 50
+    ikg = InternalKnowledgeGraph(["Fridge"])
+    ikg.add_observations([InstanceObservation("Fridge", 1.0, (0, 0, 1, 1),
+                                              np.array([2.0, 0, 0.9]), appearance=red,
+                                              surround=blue)])
+
+    def confirmed(coverage, min_coverage=0.25, clipped=0.2, node=0):
+        goal = GoalDescription("Fridge", appearance=red, surround=green,
+                               surround_coverage=coverage)
+        cfg = DecisionConfig(goal_min_surround=0.6, goal_surround_min_coverage=min_coverage,
+                             goal_min_surround_clipped=clipped)
+        ctx = DecisionContext(ikg, goal, lambda c: 0.5, (0.0, 0.0), None, cfg,
+                              MutualNearestNeighbourMatcher())
+        return goal_match_degrees(ctx)[node]
+
+    # the ring in the goal image: the surround differs, the fridge is not the goal
+    assert confirmed(0.9) == (pytest.approx(0.5), False)
+    # the fridge fills the goal image: a surround 0.5 like the goal's passes the lower bar
+    half = green * 0.25 + blue * 0.75                    # Bhattacharyya 0.5 with green
+    ikg.add_observations([InstanceObservation("Fridge", 1.0, (0, 0, 1, 1),
+                                              np.array([6.0, 0, 0.9]), appearance=red,
+                                              surround=half)])
+    assert confirmed(0.9, node=1)[1] is False and confirmed(0.01, node=1)[1] is True
+    assert confirmed(0.01, node=1)[0] == pytest.approx(0.75)   # m: colours 1, surround 0.5
+    # ... and one with nothing of the goal's round it does not
+    assert confirmed(0.01) == (pytest.approx(0.5), False)
+    assert confirmed(0.25, node=1)[1] is False          # at the coverage bar: 0.6 again
+    assert confirmed(0.01, min_coverage=0.0, node=1)[1] is False   # 0: always 0.6
+    # a clipped bar of 0: no surround test for such a goal, its colours alone decide
+    assert confirmed(0.01, clipped=0.0) == (pytest.approx(1.0), True)
+    # the navigator keeps the coverage of the goal it is given
+    from dgn_ros.core.ekg import ExternalKnowledgeGraph
+    from dgn_ros.core.navigator import Navigator
+
+    nav = Navigator(load_config(), ExternalKnowledgeGraph.load())
+    nav.set_goal(GoalDescription("Fridge", appearance=red, surround=green,
+                                 surround_coverage=0.01))
+    assert nav.goal.surround_coverage == pytest.approx(0.01)
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="surround_coverage"):
+            GoalDescription("Fridge", surround_coverage=bad)
+    with pytest.raises(Exception, match="goal_surround_min_coverage"):
+        load_config(overrides={"decision.goal_surround_min_coverage": 1.5})
+    with pytest.raises(Exception, match="goal_min_surround_clipped"):
+        load_config(overrides={"decision.goal_min_surround_clipped": -0.2})
+
+
 def test_the_one_goal_category_node_passes_a_lower_surround_bar_until_a_second_is_seen():
     red, other, green, blue = (np.zeros(HISTOGRAM_SIZE, np.float32) for _ in range(4))
     red[0], other[150], green[50], blue[100] = 50, 50, 50, 50

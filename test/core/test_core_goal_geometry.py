@@ -291,3 +291,54 @@ def test_goal_geometry_keys_are_validated():
         with pytest.raises(ConfigError, match=key):
             load_config(overrides={"decision": {key: value}})
     assert math.isclose(load_config().decision.goal_geometry_margin, 0.1)
+
+
+def test_a_place_and_company_like_the_goal_images_lower_the_surround_bar():
+    """goal_min_surround_placed: a look-alike whose ring fell short of the goal image's is
+    confirmed when its place fits the goal image and its company stands round it (dev-0-2:
+    a bowl whose ring had 0.53 from 0.8 m was left for a search of the house), unless its
+    ring is too unlike (dev-19-2: another bowl on a counter alike, 0.22)."""
+    from dgn_ros.core.appearance import HISTOGRAM_SIZE
+
+    red, green, blue, other = (np.zeros(HISTOGRAM_SIZE, np.float32) for _ in range(4))
+    red[0], green[50], blue[100], other[150] = 50, 50, 50, 50
+    half = green * 0.25 + blue * 0.75                    # surround 0.5 with the goal's
+    tenth = green * 0.01 + blue * 0.99                   # 0.1
+    ikg = InternalKnowledgeGraph(["Bowl", "CounterTop"])
+    ikg.add_observations([
+        InstanceObservation("Bowl", 1.0, (0, 0, 1, 1), np.array(p), appearance=a, surround=r)
+        for p, a, r in (((1.0, 0.0, 0.9), red, half), ((3.0, 0.0, 0.9), red, half),
+                        ((5.0, 0.0, 0.9), other, half), ((7.0, 0.0, 0.9), red, tenth))])
+    goal = GoalDescription("Bowl", appearance=red, surround=green)
+
+    def confirmed(fits, shares=None, bar=0.4, fit=0.5, context=0.8):
+        cfg = DecisionConfig(goal_min_surround_placed=bar, goal_placed_min_fit=fit,
+                             goal_placed_min_context=context)
+        ctx = DecisionContext(ikg, goal, lambda c: 0.5, (0.0, 0.0), None, cfg,
+                              MutualNearestNeighbourMatcher(),
+                              goal_fit=None if fits is None else fits.__getitem__,
+                              goal_context=None if shares is None else shares.__getitem__)
+        return {n: ok for n, (_, ok) in goal_match_degrees(ctx).items()}
+
+    every = {0: 0.9, 1: 0.9, 2: 0.9, 3: 0.9}
+    # the place fits and the company is there (or not known): confirmed; node 2 looks
+    # otherwise and node 3's ring is far from the goal's, whatever their places
+    assert confirmed({0: 0.8, 1: 0.3, 2: 0.9, 3: 0.8}, every) == \
+        {0: True, 1: False, 2: False, 3: False}
+    assert confirmed({0: 0.8, 1: 0.3, 2: 0.9, 3: 0.8}, dict.fromkeys(every))[0] is True
+    assert confirmed({0: 0.8, 1: 0.3, 2: 0.9, 3: 0.8}, bar=0.05)[3] is True
+    # a place that fits less, or too little of the company: the surround test stands
+    assert not any(confirmed({0: 0.45, 1: 0.3, 2: 0.9, 3: 0.3}).values())
+    assert confirmed({0: 0.8, 1: 0.3, 2: 0.9, 3: 0.3}, {**every, 0: 0.7})[0] is False
+    assert confirmed({0: 0.8, 1: 0.3, 2: 0.9, 3: 0.3}, {**every, 0: 0.7}, context=0.6)[0]
+    assert confirmed({0: 0.45, 1: 0.3, 2: 0.9, 3: 0.3}, fit=0.4)[0] is True
+    # both look-alikes pass the lower bar: the place test keeps only the better fit
+    assert confirmed({0: 0.6, 1: 0.9, 2: 0.9, 3: 0.3}) == \
+        {0: False, 1: True, 2: False, 3: False}
+    # off (0), or no goal depth (no fit function): the surround bar alone
+    assert not any(confirmed({0: 0.8, 1: 0.9, 2: 0.9, 3: 0.9}, bar=0.0).values())
+    assert not any(confirmed(None).values())
+    for key, bad in (("goal_min_surround_placed", 2.0), ("goal_placed_min_fit", 1.5),
+                     ("goal_placed_min_context", -1.0)):
+        with pytest.raises(Exception, match=key):
+            load_config(overrides={f"decision.{key}": bad})

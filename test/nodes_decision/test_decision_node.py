@@ -265,6 +265,38 @@ def test_goal_geometry_from_the_goal_message_and_its_bad_input():
     assert "goal depth image" in problems[-1] and len(warnings) == len(problems) == 3
 
 
+def test_goal_description_carries_the_share_of_the_ring_its_image_holds():
+    """decision_node's goal for the navigator: the surround coverage of the goal's box in the
+    goal image (a goal filling the image is not judged by its surround), and the keypoints
+    and colours only where its parameters allow them."""
+    import types
+
+    from dgn_interfaces.action import NavigateToImage
+
+    from dgn_ros.nodes.decision_node import DecisionNode
+    from dgn_ros.nodes.ros_conversions import array_to_image
+
+    node = types.SimpleNamespace(params={"use_goal_keypoints": True,
+                                         "use_goal_appearance": True})
+    goal = NavigateToImage.Goal(goal_image=array_to_image(np.zeros((6, 8, 3), np.uint8),
+                                                          "rgb8"))
+    kp, desc = np.zeros((3, 2), np.float32), np.ones((3, 4), np.float32)
+    app, sur = np.ones(4, np.float32), np.full(4, 2.0, np.float32)
+
+    def describe(box, **params):
+        node.params.update(params)
+        return DecisionNode.goal_description(node, goal, "Fridge", kp, desc, app, sur, box,
+                                             None)
+
+    full = describe((0.0, 0.0, 7.0, 5.0))                 # the fridge fills the image
+    assert full.surround_coverage == pytest.approx(0.0) and full.category == "Fridge"
+    assert len(full.descriptors) == 3 and full.surround.size == 4
+    assert describe((3.0, 2.0, 4.0, 3.0)).surround_coverage == pytest.approx(1.0)
+    assert describe(None).surround_coverage == 1.0        # the goal_category fallback
+    bare = describe((3.0, 2.0, 4.0, 3.0), use_goal_keypoints=False, use_goal_appearance=False)
+    assert bare.descriptors.size == 0 and bare.appearance.size == bare.surround.size == 0
+
+
 def test_room_weight_with_an_ekg_file_lacking_room_types_stops_at_start(ros_env, tmp_path):
     """decision.frontier_room_weight_m needs the EKG file's room-type counts: an EKG written
     before them is refused at start-up, one error line naming the file, not at the first

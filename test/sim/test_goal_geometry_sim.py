@@ -57,6 +57,18 @@ def test_goal_description_carries_the_goal_image_depth():
         assert goal.category == "Chair" and goal.geometry is not None
         assert goal.geometry.depth_m.shape == (240, 320) and goal.geometry.mask.any()
         assert goal_description(frame, per, use_depth=False).geometry is None
+        # the share of the ring round the goal's box inside the goal image, computed by hand
+        from dgn_ros.sim.dgn_agent import goal_detection
+
+        x0, y0, x1, y1 = goal_detection(frame, per).bbox
+        bw, bh = x1 - x0 + 1, y1 - y0 + 1
+        inside = (min(x1 + bw, 319) - max(x0 - bw, 0) + 1) * \
+            (min(y1 + bh, 239) - max(y0 - bh, 0) + 1) - bw * bh
+        assert 0 < goal.surround_coverage < 1
+        assert goal.surround_coverage == pytest.approx(inside / (8 * bw * bh))
+        # from 0.5 m the chair fills more of the image and less of its ring is in it
+        near = goal_description(sim.render_at((1.5, 1.0, math.pi)), per)
+        assert near.surround_coverage < goal.surround_coverage
 
 
 @pytest.mark.parametrize("margin,found", [(0.1, True), (0.0, False)])
