@@ -81,11 +81,9 @@ def surround_histogram(rgb: np.ndarray, mask: np.ndarray | None,
         return np.zeros(0, np.float32)
     h, w = img.shape[:2]
     x0, y0, x1, y1 = (float(v) for v in box_xyxy)
-    bw, bh = x1 - x0 + 1.0, y1 - y0 + 1.0
-    if bw <= 0 or bh <= 0:
+    outer = _ring_outer((x0, y0, x1, y1), w, h, ring)
+    if outer is None:
         return np.zeros(0, np.float32)
-    outer = (max(x0 - ring * bw, 0.0), max(y0 - ring * bh, 0.0),
-             min(x1 + ring * bw, w - 1.0), min(y1 + ring * bh, h - 1.0))
     c0, r0 = int(np.floor(outer[0])), int(np.floor(outer[1]))
     c1, r1 = int(np.ceil(outer[2])) + 1, int(np.ceil(outer[3])) + 1
     if m is not None:
@@ -116,17 +114,29 @@ def surround_coverage(box_xyxy: tuple[float, float, float, float] | None, width:
     same fridge show round it (their rings hold the wall, the floor and the counters beside
     it). ``decision.goal_surround_min_coverage`` leaves the surround test out for such a goal.
     """
-    if box_xyxy is None:
+    if box_xyxy is None or width <= 0 or height <= 0:
         return 1.0
     x0, y0, x1, y1 = (float(v) for v in box_xyxy)
-    bw, bh = x1 - x0 + 1.0, y1 - y0 + 1.0
-    if not (bw > 0 and bh > 0) or width <= 0 or height <= 0:
+    outer = _ring_outer((x0, y0, x1, y1), width, height, ring)
+    if outer is None:
         return 1.0
+    bw, bh = x1 - x0 + 1.0, y1 - y0 + 1.0
     full = (1.0 + 2.0 * ring) ** 2 * bw * bh - bw * bh
-    ox0, oy0 = max(x0 - ring * bw, 0.0), max(y0 - ring * bh, 0.0)
-    ox1, oy1 = min(x1 + ring * bw, width - 1.0), min(y1 + ring * bh, height - 1.0)
+    ox0, oy0, ox1, oy1 = outer
     inside = max(ox1 - ox0 + 1.0, 0.0) * max(oy1 - oy0 + 1.0, 0.0) - bw * bh
     return float(min(max(inside / full, 0.0), 1.0)) if full > 0 else 1.0
+
+
+def _ring_outer(box_xyxy: tuple[float, float, float, float], width: int, height: int,
+                ring: float) -> tuple[float, float, float, float] | None:
+    """The surround ring's outer box (the box grown by ``ring`` times its width and height on
+    every side), clipped to the image; None for an empty box."""
+    x0, y0, x1, y1 = box_xyxy
+    bw, bh = x1 - x0 + 1.0, y1 - y0 + 1.0
+    if not (bw > 0 and bh > 0):
+        return None
+    return (max(x0 - ring * bw, 0.0), max(y0 - ring * bh, 0.0),
+            min(x1 + ring * bw, width - 1.0), min(y1 + ring * bh, height - 1.0))
 
 
 def instance_histograms(rgb: np.ndarray, mask: np.ndarray | None,

@@ -926,12 +926,13 @@ class Navigator:
         ``goal_min_surround``. A best guess (not confirmed) is not."""
         d = self.cfg.decision
         if decision is None or not decision.confirmed or d.goal_min_surround_sole <= 0 or \
-                self.goal is None or goal_surround_bar(self.goal, d) <= 0 or \
-                decision.node_id not in self.ikg.graph:
+                self.goal is None or decision.node_id not in self.ikg.graph:
             return False
+        bar = goal_surround_bar(self.goal, d)
         sim = appearance_similarity(self.goal.surround,
-                                    self.ikg.node(decision.node_id).get("surround", ()))
-        return sim is not None and sim < goal_surround_bar(self.goal, d)
+                                    self.ikg.node(decision.node_id).get("surround", ())) \
+            if bar > 0 else None
+        return sim is not None and sim < bar
 
     def _full_circle_turns(self) -> int:
         return max(1, int(round(360.0 / self.cfg.planning.rotate_step_deg)))
