@@ -112,7 +112,8 @@ def surround_coverage(box_xyxy: tuple[float, float, float, float] | None, width:
     goal: its ring is clipped to a strip at the image's edges (0.01 for a fridge filling the
     frame), and a histogram of that strip says little about the room the robot's views of the
     same fridge show round it (their rings hold the wall, the floor and the counters beside
-    it). ``decision.goal_surround_min_coverage`` leaves the surround test out for such a goal.
+    it). Below ``decision.goal_surround_min_coverage`` the goal's surround bar is the lower
+    ``goal_min_surround_clipped``.
     """
     if box_xyxy is None or width <= 0 or height <= 0:
         return 1.0

@@ -155,12 +155,10 @@ def _first_ring(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, in
     cell's distance in metres to the goal's footprint points, :func:`distance_field`) the
     rings are round the footprint, as
     :meth:`InternalKnowledgeGraph.distance_to_instance` measures it."""
+    cells = None if footprint_field is None else footprint_field / res
     for r in radii:
-        if footprint_field is None:
-            path, cost = astar(blocked, start, goal, goal_radius=float(r) / res)
-        else:
-            path, cost = astar(blocked, start, goal, goal_distance=footprint_field / res,
-                               goal_radius=float(r) / res)
+        path, cost = astar(blocked, start, goal, goal_radius=float(r) / res,
+                           goal_distance=cells)
         if path is not None:
             return path, cost, float(r)
     return None
