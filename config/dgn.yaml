@@ -47,6 +47,7 @@ decision:                         # Sec. III-B
   goal_term_weight: 3.0           # weight of g_target in Eq. 5: unconfirmed goal-category instances first
   rejected_goal_radius_m: 1.5     # correlated objects this near a goal-category instance gone to and not confirmed: no Eq. 5 candidates; 0: off
   distance_preference: farther    # g_dis of Eq. 5: farther (the paper) | nearer
+  goal_candidate_distance: nearer # ... for unconfirmed goal-category instances: nearer | same (as distance_preference)
   success_radius_m: 1.0
   goal_by_footprint: true         # ... measured to the floor points seen of the goal, one per 0.1 m cell, not to its centre (a node without them: the centre)
   goal_min_match_degree: 0.2

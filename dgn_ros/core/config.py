@@ -140,6 +140,12 @@ class DecisionConfig:
     #: farther areas") or "nearer" (1 - d_i / max d). Nearer saved no metres on dev (SPL 42.8
     #: either way, SR 78.0 against 78.8), so the paper's term stays.
     distance_preference: Literal["farther", "nearer"] = "farther"
+    #: g_dis for the unconfirmed instances of the goal's own category: "nearer" (1 - d_i /
+    #: max d: the nearest look-alike is looked at first) or "same" (as distance_preference).
+    #: The farther-preferring term sent the robot to the chairs 4-5 m off before the goal
+    #: chair 1 m away (dev-D's dev-134-0: 20.8 m driven, 4.0 m with "nearer"); stop 38:
+    #: +0.42 +- 0.38 SPL on dev-D, paired (docs/results.md).
+    goal_candidate_distance: Literal["nearer", "same"] = "nearer"
     #: Done when the matched goal instance is within this distance of the robot.
     success_radius_m: float = field(default=1.0, metadata=value_range(0.0, lo_open=True))
     #: The goal's distance, for its approach and for Done, measured to its footprint (the

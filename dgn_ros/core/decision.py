@@ -13,7 +13,9 @@ Two rules behind one :class:`DecisionRule` protocol so the evaluation can compar
     m is the keypoint match degree with the goal image (m = 0 when either has no keypoints);
   - ``g_fre`` (Eq. 6): ``-sigma(v_i) / max_k sigma(v_k)`` over all IKG nodes;
   - ``g_dis``: ``d(v_i, robot) / max_k d(v_k, robot)`` over the candidates, in [0, 1], larger
-    for farther instances ("encouraging exploration of farther areas");
+    for farther instances ("encouraging exploration of farther areas"); for the unconfirmed
+    goal-category instances ``1 -`` that (``goal_candidate_distance: nearer``): the nearest
+    look-alike is looked at first, not the farthest of the chairs round a table;
   - ``P(c_i | c_target)`` from the EKG.
 
 * :class:`FallbackChainRule` - what the authors' code does instead (DESIGN.md section 7): goal
@@ -710,9 +712,10 @@ class PriorityRule:
             return _explore_or_best_guess(ctx, matches, explore_nearest_frontier)
         same = np.array([n in matches for n in cand])
         gt = ctx.cfg.goal_term_weight * g_target(same, np.array(degs))
-        gd = g_dis(np.array([_dist(ctx, n) for n in cand]))
-        if ctx.cfg.distance_preference == "nearer":
-            gd = 1.0 - gd
+        raw = g_dis(np.array([_dist(ctx, n) for n in cand]))
+        gd = 1.0 - raw if ctx.cfg.distance_preference == "nearer" else raw
+        if ctx.cfg.goal_candidate_distance == "nearer":
+            gd = np.where(same, 1.0 - raw, gd)
         pr = priority(gt, np.array(fres), gd, np.array(probs))
         best = int(np.argmax(pr))
         nid = cand[best]

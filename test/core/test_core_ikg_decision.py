@@ -185,10 +185,13 @@ def test_eq5_weights_goal_candidates_and_distance_preference(shipped_ekg):
                           ob("Bed", (0, 4, 0.3))])
     goal = GoalDescription("Pillow", np.zeros((40, 2)), goal_desc)
     prior = lambda c: shipped_ekg.prob(c, "Pillow")
-    # weight 1: the far bed (g_dis 1 + P .21) outranks the unconfirmed pillow (~.5 + .25 + P)
-    d = PriorityRule().decide(_ctx(ikg, goal, prior, goal_term_weight=1.0))
+    # weight 1: the far bed (g_dis 1 + P .21) outranks the unconfirmed pillow (~.5 + .25 + P),
+    # with the paper's g_dis for both (goal_candidate_distance "same")
+    d = PriorityRule().decide(_ctx(ikg, goal, prior, goal_term_weight=1.0,
+                                   goal_candidate_distance="same"))
     assert d.node_id == 1 and not d.is_goal
-    d = PriorityRule().decide(_ctx(ikg, goal, prior, goal_term_weight=3.0))
+    d = PriorityRule().decide(_ctx(ikg, goal, prior, goal_term_weight=3.0,
+                                   goal_candidate_distance="same"))
     assert d.node_id == 0 and not d.is_goal and d.terms["g_target"] > 1.5   # look closer first
     # g_dis: the paper prefers farther instances; "nearer" turns it round
     ikg = InternalKnowledgeGraph(shipped_ekg.categories)
@@ -199,6 +202,26 @@ def test_eq5_weights_goal_candidates_and_distance_preference(shipped_ekg):
     assert d.node_id == 0 and d.terms["g_dis"] == pytest.approx(0.5)
     with pytest.raises(Exception, match="distance_preference"):
         load_config(overrides={"decision.distance_preference": "sideways"})
+
+
+@pytest.mark.parametrize("mode,expected,g_dis", [("nearer", 0, 0.75), ("same", 1, 1.0)])
+def test_eq5_looks_at_the_nearest_unconfirmed_goal_instance_first(shipped_ekg, mode, expected,
+                                                                  g_dis):
+    """Two chairs whose keypoints fail the goal image's alike: with goal_candidate_distance
+    "nearer" the one 1 m off is looked at before the one 4 m off; "same" keeps the paper's
+    farther-preferring g_dis for them too (distance_preference)."""
+    rng = np.random.default_rng(3)
+    goal_desc = rng.normal(size=(40, 16)).astype(np.float32)
+    ikg = InternalKnowledgeGraph(shipped_ekg.categories)
+    ikg.add_observations([ob("Chair", (1, 0, 0.4), rng.normal(size=(40, 16)).astype(np.float32)),
+                          ob("Chair", (0, 4, 0.4), rng.normal(size=(40, 16)).astype(np.float32))])
+    goal = GoalDescription("Chair", np.zeros((40, 2)), goal_desc)
+    prior = lambda c: shipped_ekg.prob(c, "Chair")
+    d = PriorityRule().decide(_ctx(ikg, goal, prior, goal_candidate_distance=mode))
+    assert d.kind == "instance" and not d.is_goal and d.node_id == expected
+    assert d.terms["g_dis"] == pytest.approx(g_dis)
+    with pytest.raises(Exception, match="goal_candidate_distance"):
+        load_config(overrides={"decision.goal_candidate_distance": "farther"})
 
 
 @pytest.mark.parametrize("radius", [1.5, 0.0])
