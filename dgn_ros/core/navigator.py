@@ -103,6 +103,11 @@ GOAL_HOP_TRIES = 3
 #: goal node: a node stands within about a tenth of a metre of a small goal's footprint
 GOAL_HOP_MARGIN_M = 0.1
 
+#: ... or, when no place that far inside is within reach, this much inside it of the goal's
+#: footprint (``decision.goal_by_footprint``): its points lie on the object, so a place this
+#: near them is as near the object (the margin is for depth noise of a few centimetres)
+GOAL_HOP_FOOTPRINT_MARGIN_M = 0.03
+
 #: metres a wider or thinner way to the goal must save to be taken (see Navigator._goal_approach)
 GOAL_APPROACH_SAVING_M = 1.0
 
@@ -1027,6 +1032,10 @@ class Navigator:
         free at the robot's inflation, else at the thinner one, else through any cell the map
         does not show occupied: the 0.1 m cells of a wall and a table's edge closed a gap
         that the robot fits (dev-64-2), and a move that bumps costs a step, not a metre.
+        With no such place in reach, a goal with a footprint takes the fewest moves to
+        within ``success_radius_m - GOAL_HOP_FOOTPRINT_MARGIN_M`` of it instead: its points
+        lie on the object, so that is within the radius of the object too (dev-60-2, a
+        cell phone: a bump mark shut the way to 0.9 m, and the Done came 1.04 m from it).
         A hop cut short by a bump goes back to where it set off
         (:meth:`_back_from_failed_hop`); the bump is on the map now (:meth:`_mark_bump`), so
         the next Done there searches again round it, :data:`GOAL_HOP_TRIES` times per goal
@@ -1046,8 +1055,14 @@ class Navigator:
             return None
         self._goal_hops[nid] = self._goal_hops.get(nid, 0) + 1
         grid = self.grid
-        radius = success - GOAL_HOP_MARGIN_M
-        if radius > 0:
+        radii = [success - GOAL_HOP_MARGIN_M]
+        fp = self.ikg.node(nid).get("footprint") if self.cfg.decision.goal_by_footprint \
+            else None
+        if fp is not None and len(fp):
+            radii.append(success - GOAL_HOP_FOOTPRINT_MARGIN_M)
+        for radius in radii:
+            if radius <= 0:
+                continue
             for inflation in sorted({p.robot_radius_m, self._thin_inflation_m(), 0.0},
                                     reverse=True):
                 blocked = self._blocked(pose[:2], inflation)

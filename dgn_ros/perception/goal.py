@@ -16,7 +16,7 @@ simulator agents so that both pick the same goal:
    central column; box: distance of its centre to the image centre); then the score.
 
 With the goal image's depth (an RGB-D camera's goal image; ``GoalCandidate.depth_m``, the
-median depth of the detection), two more cues, because the goal image is taken close to its
+median depth of the detection), more cues, because the goal image is taken close to its
 goal and the central column often holds both the goal and what it stands on or stands before:
 
 4. a detection farther than ``max_depth_m`` is not the goal (a teddy bear 2 m away, seen
@@ -33,7 +33,23 @@ goal and the central column often holds both the goal and what it stands on or s
    this choice: a chair 0.5 m before the camera hid all but the edges of the table behind
    it, so the table had the fewer pixels and the robot drove to the table (dev-D's dev-20-1
    and dev-57-2, Dones 1.45 and 1.16 m from the goal chair). On the goal images of three
-   dev episode sets (664) that changes those two picks, both to the target, and no other.
+   dev episode sets (664) that changes those two picks, both to the target, and no other;
+6. likewise an object (not a surface) seen more than ``_BEHIND_M`` beyond the nearest of
+   these detections of another kind that is not a surface peeks past it, and is left out:
+   a chair 1.29 m away showed 72 pixels above the bowl 0.8 m away that the goal image was
+   taken of, and had the fewer pixels (dev-D's dev-61-2; a chair behind a vase in
+   dev-128-2, a book behind a vase in dev-121-2);
+7. an object (not a surface) that wins at a median depth beyond ``GOAL_OBJECT_DEPTH_SHARE``
+   of ``max_depth_m`` (1.2 m of 1.5) while a surface among its equals is nearer stands on
+   the surface the image was taken of, and the surface is the goal (the one of the most
+   pixels): a goal image taken within 1 m of a dining table's edge sees a basketball at its
+   middle 1.48 m away (dev-D's dev-41-1), a cell phone 1.27 m (dev-52-0), a plant 1.43 m
+   (dev-43-2).
+
+On the goal images of the three dev episode sets (664) rules 6 and 7 move 12 picks: 10 to the
+target (6 by rule 6, 4 by rule 7), one away from it (dev-C's dev-42-0: a cell phone more than
+0.2 m beyond a spoon before it), one from one object on a table to another (dev-C's dev-13-0,
+the table the goal); 631 right picks before, 640 after.
 """
 
 from __future__ import annotations
@@ -67,6 +83,12 @@ _SAME_OFFSET = 1.0 / 50.0
 SURFACE_CATEGORIES = frozenset({"DiningTable", "Bed", "Sofa", "CounterTop", "Desk", "SideTable",
                                 "CoffeeTable", "Dresser", "ShelvingUnit", "TVStand"})
 _BEHIND_M = 0.2
+#: Rule 7: the farthest an object that is not a surface lies in a goal image taken of it, as a
+#: share of ``max_depth_m`` (1.2 m of the default 1.5): taken within about 1 m of its
+#: footprint, a small object is seen at 1.1 m at most; one farther, on a nearer surface, is on
+#: the surface the image was taken of. A robot whose goal images are taken from farther away
+#: raises ``max_depth_m``, and this with it.
+GOAL_OBJECT_DEPTH_SHARE = 0.8
 
 
 def choose_goal(candidates: Sequence[GoalCandidate], width: int, height: int,
@@ -74,7 +96,7 @@ def choose_goal(candidates: Sequence[GoalCandidate], width: int, height: int,
                 max_depth_m: float = GOAL_MAX_DEPTH_M) -> int | None:
     """Index of the goal among ``candidates`` (see the module docstring), or None.
 
-    Rules 4 and 5 apply when any candidate has a depth and ``max_depth_m`` > 0."""
+    Rules 4 to 7 apply when any candidate has a depth and ``max_depth_m`` > 0."""
     preferred = frozenset(preferred)
     with_depth = max_depth_m > 0 and any(c.depth_m is not None for c in candidates)
     rows: list[tuple[int, tuple, int]] = []   # (index, key, pixels) of those that qualify
@@ -117,7 +139,28 @@ def choose_goal(candidates: Sequence[GoalCandidate], width: int, height: int,
                 nearest_object is not None and cand.depth_m > nearest_object + _BEHIND_M)
 
     alike = [r for r in alike if not behind(r)] or alike
-    return min(alike, key=lambda r: (r[2], r[0]))[0]
+
+    def peeks(r: tuple[int, tuple, int]) -> bool:
+        cand = candidates[r[0]]
+        if cand.category in SURFACE_CATEGORIES or cand.depth_m is None:
+            return False
+        nearer = [candidates[q[0]].depth_m for q in alike
+                  if candidates[q[0]].category not in SURFACE_CATEGORIES
+                  and candidates[q[0]].category != cand.category
+                  and candidates[q[0]].depth_m is not None]
+        return bool(nearer) and cand.depth_m > min(nearer) + _BEHIND_M
+
+    alike = [r for r in alike if not peeks(r)] or alike
+    pick = min(alike, key=lambda r: (r[2], r[0]))
+    won = candidates[pick[0]]
+    if won.category not in SURFACE_CATEGORIES and won.depth_m is not None and \
+            won.depth_m > GOAL_OBJECT_DEPTH_SHARE * max_depth_m:
+        under = [r for r in alike if candidates[r[0]].category in SURFACE_CATEGORIES
+                 and candidates[r[0]].depth_m is not None
+                 and candidates[r[0]].depth_m < won.depth_m]
+        if under:
+            return max(under, key=lambda r: (r[2], -r[0]))[0]
+    return pick[0]
 
 
 def detection_depth_m(depth_m: np.ndarray | None, mask: np.ndarray | None,

@@ -16,6 +16,7 @@ from dgn_ros.core.decision import Decision, GoalDescription
 from dgn_ros.core.footprint import (distance_field, distance_to_footprint,
                                     footprint_from_points, merge_footprints)
 from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph, ObservationError
+from dgn_ros.core import navigator as navigator_module
 from dgn_ros.core.navigator import Navigator
 from dgn_ros.core.observation import InstanceObservation
 from dgn_ros.core.occupancy import OccupancyGrid
@@ -216,3 +217,37 @@ def test_the_goal_hop_moves_to_within_the_success_radius_of_the_footprint(ekg):
     acts, d = moves(True)
     assert acts == ["MoveAhead"] and d <= 0.9
     assert moves(False)[0] == ["MoveAhead", "MoveAhead"]
+
+
+def test_the_goal_hop_settles_for_just_inside_the_radius_of_the_footprint(ekg):
+    """No place within 0.9 m of the footprint in reach (a wall of occupied cells 0.45 m ahead,
+    longer than four moves can go round): the hop takes the move to 0.95 m of the bench, just
+    inside success_radius_m (GOAL_HOP_FOOTPRINT_MARGIN_M), where it used to say Done 1.19 m
+    off (dev-D's dev-60-2, a cell phone: Done 1.06 m from its footprint, 1.04 m from the
+    phone). By the centre, whose 0.1 m margin stays, there is no hop: Done where it stands."""
+    def moves(by_footprint):
+        nav = Navigator(load_config(overrides={"planning.goal_hop_max_moves": 4,
+                                               "decision.goal_by_footprint": by_footprint,
+                                               "navigator.scan_at_start": False}), ekg)
+        nav.set_goal(GoalDescription("Bed"))
+        grid = _free_room((-2.0, -3.0), (60, 60))
+        wall = np.stack([np.full(61, 0.47), np.linspace(-3.0, 3.0, 61)], 1)
+        for _ in range(5):
+            grid.mark_obstacles(wall)
+        nav.grid = grid
+        seen = [_bed(xyz=(1.4, 0.0, 0.4), cells=_box_points(1.17, 1.6, -0.2, 0.2))]
+        nav.observe(seen, robot_pose_xyyaw=(0.0, 0.0, 0.0))
+        (nid,) = nav.ikg.nodes_of("Bed")
+        nav._goal_approach_xy, nav._goal_approach_node = (0.0, 0.0), nid
+        pose, acts = (0.0, 0.0, 0.0), []
+        for t in range(12):
+            a = nav.step(seen, None, None, None, pose, stamp=float(t))
+            if a == "Done":
+                return acts, nav.ikg.distance_to_instance(nid, pose)
+            acts.append(a)
+            pose = apply_action(pose, a)
+        raise AssertionError(f"no Done: {acts}")
+
+    acts, d = moves(True)
+    assert acts == ["MoveAhead"] and 0.9 < d <= 1.0 - navigator_module.GOAL_HOP_FOOTPRINT_MARGIN_M
+    assert moves(False)[0] == []

@@ -92,7 +92,8 @@ def test_a_surface_seen_behind_an_object_in_front_of_it_is_not_the_goal():
     the chair is the goal (dev-D's dev-20-1 and dev-57-2 drove to the table and said Done
     1.45 and 1.16 m from the goal chair). A table only 0.1 m beyond the chair is not behind
     it, and rule 5 keeps the fewer pixels (dev-47-0: the goal was the table); without depth
-    nothing changes; a bowl on the table is no surface and still wins."""
+    nothing changes; a bowl on the table is no surface and still wins when it is not seen
+    behind the chair too (rule 6)."""
     w, h = 160, 120
     pref = {"DiningTable", "Chair", "Bowl"}
 
@@ -108,5 +109,56 @@ def test_a_surface_seen_behind_an_object_in_front_of_it_is_not_the_goal():
     assert choose_goal([near_table, chair], w, h, preferred=pref) == 0
     assert choose_goal([cand("DiningTable", table_mask), cand("Chair", chair_mask)], w, h,
                        preferred=pref) == 0
-    bowl = cand("Bowl", _mask(w, h, 78, 84, 30, 36), 1.0)
+    bowl = cand("Bowl", _mask(w, h, 78, 84, 30, 36), 0.65)
     assert choose_goal([table, chair, bowl], w, h, preferred=pref) == 2
+
+
+def test_an_object_seen_past_a_nearer_one_of_another_kind_is_not_the_goal():
+    """Rule 6: a chair 1.29 m away shows 72 pixels above the bowl 0.8 m away that the goal
+    image was taken of; by the fewest pixels the chair won (dev-D's dev-61-2). More than 0.2 m
+    beyond the nearest object of another kind, it peeks past it and is left out; 0.1 m beyond,
+    or of the same kind (two chairs, the goal the farther), the fewest pixels still win."""
+    w, h = 160, 120
+    pref = {"Bowl", "Chair", "DiningTable"}
+
+    def cand(cat, x0, x1, y0, y1, depth=None):
+        return GoalCandidate(cat, (x0, y0, x1, y1), _mask(w, h, x0, x1, y0, y1), 0.9, depth)
+
+    bowl, chair = cand("Bowl", 72, 88, 60, 70, 0.8), cand("Chair", 76, 84, 50, 59, 1.29)
+    table = cand("DiningTable", 10, 150, 70, 120, 0.5)
+    assert choose_goal([table, bowl, chair], w, h, preferred=pref) == 1
+    assert choose_goal([table, bowl, cand("Chair", 76, 84, 50, 59, 0.9)], w, h,
+                       preferred=pref) == 2
+    assert choose_goal([table, bowl, cand("Chair", 76, 84, 50, 59)], w, h,
+                       preferred=pref) == 2          # without depth: as before
+    near_chair = cand("Chair", 60, 100, 40, 120, 0.4)
+    assert choose_goal([near_chair, chair], w, h, preferred=pref) == 1
+
+
+def test_a_far_object_on_a_nearer_surface_leaves_the_goal_to_the_surface():
+    """Rule 7: a goal image taken within 1 m of a dining table's edge sees the basketball at
+    its middle 1.48 m away, and the fewest pixels chose the ball (dev-D's dev-41-1). An object
+    that wins beyond GOAL_OBJECT_DEPTH_SHARE of max_depth_m (1.2 m of 1.5) while a surface
+    among its equals is nearer stands on the surface the image was taken of: the table is the
+    goal. A ball 1.0 m away, one with no nearer surface under it, or one in a goal image whose
+    max_depth_m says it was taken from farther away stays the goal."""
+    from dgn_ros.perception.goal import GOAL_OBJECT_DEPTH_SHARE
+
+    w, h = 160, 120
+    pref = {"BasketBall", "DiningTable"}
+
+    def cand(cat, x0, x1, y0, y1, depth=None):
+        return GoalCandidate(cat, (x0, y0, x1, y1), _mask(w, h, x0, x1, y0, y1), 0.9, depth)
+
+    table = cand("DiningTable", 10, 150, 70, 120, 0.43)
+    assert GOAL_OBJECT_DEPTH_SHARE * 1.5 < 1.48
+    assert choose_goal([cand("BasketBall", 74, 86, 55, 70, 1.48), table], w, h,
+                       preferred=pref) == 1
+    assert choose_goal([cand("BasketBall", 74, 86, 55, 70, 1.0), table], w, h,
+                       preferred=pref) == 0
+    assert choose_goal([cand("BasketBall", 74, 86, 55, 70, 1.48),
+                        cand("DiningTable", 10, 150, 70, 120, 1.6)], w, h,
+                       preferred=pref) == 0
+    assert choose_goal([cand("BasketBall", 74, 86, 55, 70, 1.48)], w, h, preferred=pref) == 0
+    assert choose_goal([cand("BasketBall", 74, 86, 55, 70, 1.48), table], w, h,
+                       preferred=pref, max_depth_m=2.5) == 0
