@@ -128,21 +128,12 @@ def choose_goal(candidates: Sequence[GoalCandidate], width: int, height: int,
         return best
     alike = [r for r in rows if r[1][:2] == best_key[:2]
              and -r[1][2] <= -best_key[2] + _SAME_OFFSET * width]
-    objects = [candidates[r[0]].depth_m for r in alike
-               if candidates[r[0]].category not in SURFACE_CATEGORIES
-               and candidates[r[0]].depth_m is not None]
-    nearest_object = min(objects, default=None)
 
-    def behind(r: tuple[int, tuple, int]) -> bool:
+    def seen_past(r: tuple[int, tuple, int]) -> bool:
+        # rule 5's exception (a surface) and rule 6 (an object): more than _BEHIND_M beyond
+        # the nearest of its equals of another kind that is not a surface
         cand = candidates[r[0]]
-        return (cand.category in SURFACE_CATEGORIES and cand.depth_m is not None and
-                nearest_object is not None and cand.depth_m > nearest_object + _BEHIND_M)
-
-    alike = [r for r in alike if not behind(r)] or alike
-
-    def peeks(r: tuple[int, tuple, int]) -> bool:
-        cand = candidates[r[0]]
-        if cand.category in SURFACE_CATEGORIES or cand.depth_m is None:
+        if cand.depth_m is None:
             return False
         nearer = [candidates[q[0]].depth_m for q in alike
                   if candidates[q[0]].category not in SURFACE_CATEGORIES
@@ -150,7 +141,7 @@ def choose_goal(candidates: Sequence[GoalCandidate], width: int, height: int,
                   and candidates[q[0]].depth_m is not None]
         return bool(nearer) and cand.depth_m > min(nearer) + _BEHIND_M
 
-    alike = [r for r in alike if not peeks(r)] or alike
+    alike = [r for r in alike if not seen_past(r)] or alike
     pick = min(alike, key=lambda r: (r[2], r[0]))
     won = candidates[pick[0]]
     if won.category not in SURFACE_CATEGORIES and won.depth_m is not None and \

@@ -190,29 +190,37 @@ def test_a_plan_to_the_goal_ends_within_the_success_radius_of_its_footprint(ekg)
     assert math.dist(sub.goal_xy, (3.0, 0.0)) <= 0.8 + 1e-6
 
 
+def _hop_to_the_bench(ekg, by_footprint, grid, bench_xyz, bench_cells):
+    """From a robot at its approach point (0, 0) facing +x, the actions until Done with a
+    bench seen at ``bench_xyz`` (its footprint ``bench_cells``) on ``grid``, and the robot's
+    distance to the bench's footprint there."""
+    nav = Navigator(load_config(overrides={"planning.goal_hop_max_moves": 4,
+                                           "decision.goal_by_footprint": by_footprint,
+                                           "navigator.scan_at_start": False}), ekg)
+    nav.set_goal(GoalDescription("Bed"))
+    nav.grid = grid
+    seen = [_bed(xyz=bench_xyz, cells=bench_cells)]
+    nav.observe(seen, robot_pose_xyyaw=(0.0, 0.0, 0.0))
+    (nid,) = nav.ikg.nodes_of("Bed")
+    nav._goal_approach_xy, nav._goal_approach_node = (0.0, 0.0), nid
+    pose, acts = (0.0, 0.0, 0.0), []
+    for t in range(12):
+        a = nav.step(seen, None, None, None, pose, stamp=float(t))
+        if a == "Done":
+            return acts, nav.ikg.distance_to_instance(nid, pose)
+        acts.append(a)
+        pose = apply_action(pose, a)
+    raise AssertionError(f"no Done: {acts}")
+
+
 def test_the_goal_hop_moves_to_within_the_success_radius_of_the_footprint(ekg):
     """planning.goal_hop_max_moves with a footprint: a robot at its approach point 1.05 m
     from the nearest point of a bench (x 1.05-1.6 m) and 1.3 m from the bench's centre takes
     the one move that brings it within 0.9 m of the bench, where by the centre it would take
     two."""
     def moves(by_footprint):
-        nav = Navigator(load_config(overrides={"planning.goal_hop_max_moves": 4,
-                                               "decision.goal_by_footprint": by_footprint,
-                                               "navigator.scan_at_start": False}), ekg)
-        nav.set_goal(GoalDescription("Bed"))
-        nav.grid = _free_room((-2.0, -2.0), (40, 60))
-        seen = [_bed(xyz=(1.3, 0.0, 0.4), cells=_box_points(1.05, 1.6, -0.2, 0.2))]
-        nav.observe(seen, robot_pose_xyyaw=(0.0, 0.0, 0.0))
-        (nid,) = nav.ikg.nodes_of("Bed")
-        nav._goal_approach_xy, nav._goal_approach_node = (0.0, 0.0), nid
-        pose, acts = (0.0, 0.0, 0.0), []
-        for t in range(12):
-            a = nav.step(seen, None, None, None, pose, stamp=float(t))
-            if a == "Done":
-                return acts, nav.ikg.distance_to_instance(nid, pose)
-            acts.append(a)
-            pose = apply_action(pose, a)
-        raise AssertionError(f"no Done: {acts}")
+        return _hop_to_the_bench(ekg, by_footprint, _free_room((-2.0, -2.0), (40, 60)),
+                                 (1.3, 0.0, 0.4), _box_points(1.05, 1.6, -0.2, 0.2))
 
     acts, d = moves(True)
     assert acts == ["MoveAhead"] and d <= 0.9
@@ -226,27 +234,12 @@ def test_the_goal_hop_settles_for_just_inside_the_radius_of_the_footprint(ekg):
     off (dev-D's dev-60-2, a cell phone: Done 1.06 m from its footprint, 1.04 m from the
     phone). By the centre, whose 0.1 m margin stays, there is no hop: Done where it stands."""
     def moves(by_footprint):
-        nav = Navigator(load_config(overrides={"planning.goal_hop_max_moves": 4,
-                                               "decision.goal_by_footprint": by_footprint,
-                                               "navigator.scan_at_start": False}), ekg)
-        nav.set_goal(GoalDescription("Bed"))
         grid = _free_room((-2.0, -3.0), (60, 60))
         wall = np.stack([np.full(61, 0.47), np.linspace(-3.0, 3.0, 61)], 1)
         for _ in range(5):
             grid.mark_obstacles(wall)
-        nav.grid = grid
-        seen = [_bed(xyz=(1.4, 0.0, 0.4), cells=_box_points(1.17, 1.6, -0.2, 0.2))]
-        nav.observe(seen, robot_pose_xyyaw=(0.0, 0.0, 0.0))
-        (nid,) = nav.ikg.nodes_of("Bed")
-        nav._goal_approach_xy, nav._goal_approach_node = (0.0, 0.0), nid
-        pose, acts = (0.0, 0.0, 0.0), []
-        for t in range(12):
-            a = nav.step(seen, None, None, None, pose, stamp=float(t))
-            if a == "Done":
-                return acts, nav.ikg.distance_to_instance(nid, pose)
-            acts.append(a)
-            pose = apply_action(pose, a)
-        raise AssertionError(f"no Done: {acts}")
+        return _hop_to_the_bench(ekg, by_footprint, grid, (1.4, 0.0, 0.4),
+                                 _box_points(1.17, 1.6, -0.2, 0.2))
 
     acts, d = moves(True)
     assert acts == ["MoveAhead"] and 0.9 < d <= 1.0 - navigator_module.GOAL_HOP_FOOTPRINT_MARGIN_M
