@@ -1056,9 +1056,7 @@ class Navigator:
         self._goal_hops[nid] = self._goal_hops.get(nid, 0) + 1
         grid = self.grid
         radii = [success - GOAL_HOP_MARGIN_M]
-        fp = self.ikg.node(nid).get("footprint") if self.cfg.decision.goal_by_footprint \
-            else None
-        if fp is not None and len(fp):
+        if self._goal_footprint(decision) is not None:
             radii.append(success - GOAL_HOP_FOOTPRINT_MARGIN_M)
         for radius in radii:
             if radius <= 0:
