@@ -335,7 +335,9 @@ class PlanningConfig:
     #: actions reach, to 0.1 m inside that radius; back where they set off if one bumps, and
     #: tried again round the bump, 3 times per goal node (0: off; Navigator._goal_hop). On
     #: since stop 36, with the footprint: its approach ends nearer the radius than the
-    #: centre's did.
+    #: centre's did. The bound of the hedge hop too (Navigator._hedge_hop, stop 40): at a
+    #: Done within the radius, the moves to 0.1 m inside it of the goal's look-alike copies
+    #: near it as well, once per goal.
     goal_hop_max_moves: int = field(default=4, metadata=value_range(0, 20))
 
 

@@ -201,6 +201,28 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
     (:func:`_place_test`) and the context test (:func:`_context_test`) may then withdraw a
     confirmation; they leave m as they are.
     """
+    out, alike, surrounds = _feature_tests(ctx)
+    sole = ctx.cfg.goal_min_surround_sole
+    if sole > 0 and len(out) == 1 and len(alike) == 1 and \
+            surrounds.get(alike[0], -1.0) >= sole:
+        out[alike[0]] = (out[alike[0]][0], True)
+    out = _placed_surround(ctx, out, alike, surrounds)
+    return _context_test(ctx, _place_test(ctx, out, alike))
+
+
+def goal_look_alikes(ctx: DecisionContext) -> list[int]:
+    """The goal-category nodes (not excluded) that pass the keypoint and appearance tests,
+    whatever their surround, place and company: copies of the goal's asset, which only
+    the place and context tests can tell from the goal (and for chairs round one table
+    seldom do: see ``Navigator._hedge_hop``)."""
+    return _feature_tests(ctx)[1]
+
+
+def _feature_tests(ctx: DecisionContext
+                   ) -> tuple[dict[int, tuple[float, bool]], list[int], dict[int, float]]:
+    """The keypoint, appearance and surround tests of :func:`goal_match_degrees` for every
+    goal-category node: ``(m and confirmed by them, the look-alikes, surround
+    similarities)``."""
     out: dict[int, tuple[float, bool]] = {}
     alike: list[int] = []   # nodes that pass every test but the surround's: copies of the goal
     surrounds: dict[int, float] = {}
@@ -233,12 +255,7 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
             surrounds[nid] = sim
             ok &= sim >= surround_bar
         out[nid] = (float(np.mean(degrees)) if degrees else 0.0, bool(ok))
-    sole = ctx.cfg.goal_min_surround_sole
-    if sole > 0 and len(out) == 1 and len(alike) == 1 and \
-            surrounds.get(alike[0], -1.0) >= sole:
-        out[alike[0]] = (out[alike[0]][0], True)
-    out = _placed_surround(ctx, out, alike, surrounds)
-    return _context_test(ctx, _place_test(ctx, out, alike))
+    return out, alike, surrounds
 
 
 def _placed_surround(ctx: DecisionContext, out: dict[int, tuple[float, bool]],
@@ -343,6 +360,22 @@ def _place_fits(ctx: DecisionContext, confirmed: list[int]) -> dict[int, float] 
     return {nid: ctx.goal_fit(nid) for nid in confirmed}
 
 
+def _context_shares(ctx: DecisionContext, confirmed: list[int]) -> dict[int, float] | None:
+    """The context test's shares of confirmed goal nodes ranked by their fits
+    (:func:`_place_fits`), added to the fits when every one of them is judged; None when one
+    is not (its company's places not seen yet: no share to weigh against another's) or the
+    context test cannot run. The fit of chairs round one table differs by a few hundredths
+    from copy to copy; where the goal image's company stands tells them apart better: on
+    dev-D this won dev-67-2 (fits 0.32 and 0.29 for the copy and the goal chair, shares
+    0.56 and 0.67) and lost no episode."""
+    if ctx.goal_context is None or ctx.cfg.goal_min_context <= 0:
+        return None
+    shares = {nid: ctx.goal_context(nid) for nid in confirmed}
+    if any(v is None for v in shares.values()):
+        return None
+    return {nid: float(v) for nid, v in shares.items()}
+
+
 def _dist(ctx: DecisionContext, nid: int) -> float:
     p = ctx.ikg.node(nid)["position"]
     return math.hypot(p[0] - ctx.robot_xy[0], p[1] - ctx.robot_xy[1])
@@ -362,7 +395,8 @@ def goal_distance(ikg: InternalKnowledgeGraph, cfg: DecisionConfig, nid: int,
 def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
                    unconfirmed: bool = False) -> Decision | None:
     """Approach the best confirmed goal node, or say Done at it: the highest m, nearest on a
-    tie, or among several confirmed with the place test, the best fit (:func:`_place_fits`).
+    tie, or among several confirmed with the place test, the best fit (:func:`_place_fits`)
+    plus, when the context test has judged each, its share (:func:`_context_shares`).
     With ``unconfirmed`` (nothing else is left to explore) the best goal-category node counts
     even though its features did not confirm it: the robot's best guess beats giving up."""
     pool = [nid for nid, (_, ok) in matches.items() if ok or unconfirmed]
@@ -370,7 +404,9 @@ def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
         return None
     fits = _place_fits(ctx, pool) if not unconfirmed else None
     if fits is not None:
-        best = min(pool, key=lambda n: (-fits[n], -matches[n][0], _dist(ctx, n), n))
+        shares = _context_shares(ctx, pool) or {}
+        best = min(pool, key=lambda n: (-(fits[n] + shares.get(n, 0.0)), -matches[n][0],
+                                        _dist(ctx, n), n))
     else:
         best = min(pool, key=lambda n: (-matches[n][0], _dist(ctx, n), n))
     p = ctx.ikg.node(best)["position"]

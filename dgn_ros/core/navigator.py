@@ -47,6 +47,7 @@ else round its centre.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -59,10 +60,10 @@ from dgn_ros.core.appearance import appearance_similarity
 from dgn_ros.core.astar import astar
 from dgn_ros.core.config import DGNConfig
 from dgn_ros.core.decision import (Decision, DecisionContext, DecisionRule, GoalDescription,
-                                   goal_distance, goal_surround_bar, make_rule,
-                                   preempting_goal)
+                                   goal_distance, goal_look_alikes, goal_surround_bar,
+                                   make_rule, preempting_goal)
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
-from dgn_ros.core.footprint import distance_field
+from dgn_ros.core.footprint import distance_field, distance_to_footprint
 from dgn_ros.core.goal_geometry import (GoalScan, MapLayers, context_anchors, context_share,
                                         goal_scan, scan_fit)
 from dgn_ros.core.ikg import IKGFormatError, InternalKnowledgeGraph
@@ -110,6 +111,10 @@ GOAL_HOP_FOOTPRINT_MARGIN_M = 0.03
 
 #: metres a wider or thinner way to the goal must save to be taken (see Navigator._goal_approach)
 GOAL_APPROACH_SAVING_M = 1.0
+
+#: the look-alike copies of the goal node a hedge hop tries to stand near too, at most
+#: (Navigator._hedge_hop: each set of them is one search of the action lattice)
+GOAL_HEDGE_MAX_COPIES = 3
 
 #: metres a sub-target's path may run beyond ``max_detour_ratio`` times the straight line
 #: (a short hop round a table is no detour)
@@ -217,6 +222,7 @@ class Navigator:
         self._goal_reapproached: int | None = None
         #: hops on the action lattice made per goal node (see _goal_hop)
         self._goal_hops: dict[int, int] = {}
+        self._hedged = False   # the hedge hop was made (this goal; see _hedge_hop)
         self._step_xy: tuple[float, float] | None = None   # where the last step was decided
         self._driven_m = 0.0   # metres between the poses the steps were decided at
         #: the instance sub-target being driven to: (node id, where the robot was when it was
@@ -270,6 +276,7 @@ class Navigator:
         self._goal_approach_node = None
         self._goal_reapproached = None
         self._goal_hops = {}
+        self._hedged = False
         self._narrow = False
         self._looked_before_done = False
         self._look_xy = None
@@ -638,6 +645,32 @@ class Navigator:
         fp = self.ikg.node(decision.node_id).get("footprint")
         return None if fp is None or not len(fp) else np.asarray(fp, np.float64)
 
+    def _goal_rivals(self, decision: Decision, footprint: np.ndarray | None,
+                     robot_pose: Sequence[float]) -> list[np.ndarray]:
+        """The footprints of the goal node's look-alike copies
+        (:func:`~dgn_ros.core.decision.goal_look_alikes`) that stand near enough to it for a
+        place within ``success_radius_m`` of both (their nearest points at most twice the
+        radius apart): the ``GOAL_HEDGE_MAX_COPIES`` whose places fit the goal image's
+        layout best (the nearest without the place test); [] when the goal is not measured
+        by its footprint."""
+        if footprint is None or self.goal is None:
+            return []
+        ctx = self._context(robot_pose)
+        reach = 2.0 * (self.cfg.decision.success_radius_m - self.grid.resolution)
+        near: list[tuple[float, np.ndarray]] = []
+        for nid in goal_look_alikes(ctx):
+            fp = self.ikg.node(nid).get("footprint")
+            if nid == decision.node_id or fp is None or not len(fp):
+                continue
+            fp = np.asarray(fp, np.float64).reshape(-1, 2)
+            gap = float(np.sqrt(((fp[:, None, :] - footprint[None, :, :]) ** 2
+                                 ).sum(axis=2).min()))
+            if gap <= reach:
+                rank = -ctx.goal_fit(nid) if ctx.goal_fit is not None else gap
+                near.append((rank, fp))
+        near.sort(key=lambda g: g[0])
+        return [fp for _, fp in near[:GOAL_HEDGE_MAX_COPIES]]
+
     def _goal_distance(self, node_id: int, xy: Sequence[float]) -> float:
         """How far ``xy`` is from goal node ``node_id`` for Done (decision.goal_distance)."""
         return goal_distance(self.ikg, self.cfg.decision, node_id, xy)
@@ -819,7 +852,7 @@ class Navigator:
                 st.plan, st.queue = None, []
                 if self._look_before_done(decision):
                     return self._turn(pose, st.scan_action)
-                hop = self._goal_hop(pose, decision)
+                hop = self._goal_hop(pose, decision) or self._hedge_hop(pose, decision)
                 if hop is not None:   # after the look: it may have sent the robot elsewhere
                     self._follow(hop, pose)
                     return self._emit(pose)
@@ -1054,7 +1087,6 @@ class Navigator:
         if self._goal_distance(nid, pose) <= success:
             return None
         self._goal_hops[nid] = self._goal_hops.get(nid, 0) + 1
-        grid = self.grid
         radii = [success - GOAL_HOP_MARGIN_M]
         if self._goal_footprint(decision) is not None:
             radii.append(success - GOAL_HOP_FOOTPRINT_MARGIN_M)
@@ -1063,16 +1095,7 @@ class Navigator:
                 continue
             for inflation in sorted({p.robot_radius_m, self._thin_inflation_m(), 0.0},
                                     reverse=True):
-                blocked = self._blocked(pose[:2], inflation)
-
-                def free(a: tuple[float, float], b: tuple[float, float]) -> bool:
-                    n = max(2, int(math.ceil(math.dist(a, b) / (0.5 * grid.resolution))) + 1)
-                    pts = np.linspace(a, b, n)
-                    rc = grid.world_to_cells(pts)
-                    if not all(grid.in_bounds(int(r), int(c)) for r, c in rc):
-                        return False
-                    return not bool(blocked[rc[:, 0], rc[:, 1]].any())
-
+                free = self._segment_free(self._blocked(pose[:2], inflation))
                 acts = lattice_moves_within(
                     pose, node_xy, radius, free, p.move_step_m, p.rotate_step_deg,
                     p.allow_strafe, p.goal_hop_max_moves,
@@ -1084,6 +1107,78 @@ class Navigator:
                     reason=f"{decision.reason}; the last moves to within {radius:.2f} m")
                 return self._lattice_plan(pose, acts, dec, inflation, hop_from=pose)
         return None
+
+    def _hedge_hop(self, pose: tuple[float, float, float], decision: Decision
+                   ) -> PlannedPath | None:
+        """The fewest moves (``planning.goal_hop_max_moves``) to a place within
+        ``success_radius_m - GOAL_HOP_MARGIN_M`` of the goal node and of as many of its
+        look-alike copies near it as can be (:meth:`_goal_rivals`, at most
+        ``GOAL_HEDGE_MAX_COPIES``, best first), at a Done the robot says within the radius
+        of the goal node and not of them; None when no such place is in reach, the goal is
+        not measured by its footprint, or a hedge hop was made for this goal already (once:
+        after it the goal node may change to a copy, which would hedge again).
+
+        Copies of one chair round one table look alike; their places differ by a chair's
+        width, and the goal image's layout fits neighbours about as well (the place test did
+        not tell them apart on 7 traced dev-D failures). A robot within the radius of two of
+        them is right whichever of the two the goal image showed: stop 39's dev-D run had 11
+        wrong Dones 1.2-2.2 m from the goal chair at a copy at most 0.82 m from it."""
+        p = self.cfg.planning
+        nid = decision.node_id
+        footprint = self._goal_footprint(decision)
+        if self._hedged or p.goal_hop_max_moves <= 0 or footprint is None or \
+                self.grid is None:
+            return None
+        success = self.cfg.decision.success_radius_m
+        radius = success - GOAL_HOP_MARGIN_M
+        if radius <= 0 or self._goal_distance(nid, pose) > success:
+            return None
+        rivals = self._goal_rivals(decision, footprint, pose)
+        uncovered = {k for k, fp in enumerate(rivals)
+                     if distance_to_footprint(fp, pose[:2]) > success}
+        if not uncovered:
+            return None
+        self._hedged = True
+        pos = self.ikg.node(nid)["position"]
+        node_xy = (float(pos[0]), float(pos[1]))
+        free = self._segment_free(self._blocked(pose[:2], p.robot_radius_m))
+        for size in range(len(rivals), 0, -1):
+            for ks in itertools.combinations(range(len(rivals)), size):
+                if uncovered.isdisjoint(ks):
+                    continue
+                chosen = [rivals[k] for k in ks]
+
+                def distance(x: float, y: float, chosen=chosen) -> float:
+                    return max([self._goal_distance(nid, (x, y))] +
+                               [distance_to_footprint(fp, (x, y)) for fp in chosen])
+
+                acts = lattice_moves_within(pose, node_xy, radius, free, p.move_step_m,
+                                            p.rotate_step_deg, p.allow_strafe,
+                                            p.goal_hop_max_moves, distance=distance)
+                if acts:
+                    dec = dataclasses.replace(
+                        decision, kind="instance", is_goal=True, target_xy=node_xy,
+                        reason=f"{decision.reason}; the moves to within {radius:.2f} m of "
+                               f"{size} look-alike cop{'y' if size == 1 else 'ies'} too")
+                    return self._lattice_plan(pose, acts, dec, p.robot_radius_m,
+                                              hop_from=pose)
+        return None
+
+    def _segment_free(self, blocked: np.ndarray
+                      ) -> Callable[[tuple[float, float], tuple[float, float]], bool]:
+        """(a, b) -> the straight move from a to b crosses no cell of ``blocked`` and stays
+        on the map (the hops' test of a move)."""
+        grid = self.grid
+        assert grid is not None
+
+        def free(a: tuple[float, float], b: tuple[float, float]) -> bool:
+            n = max(2, int(math.ceil(math.dist(a, b) / (0.5 * grid.resolution))) + 1)
+            rc = grid.world_to_cells(np.linspace(a, b, n))
+            if not all(grid.in_bounds(int(r), int(c)) for r, c in rc):
+                return False
+            return not bool(blocked[rc[:, 0], rc[:, 1]].any())
+
+        return free
 
     def _back_from_failed_hop(self, plan: PlannedPath | None, pose: tuple[float, float, float]
                               ) -> PlannedPath | None:

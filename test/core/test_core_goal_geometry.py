@@ -271,6 +271,30 @@ def test_of_several_confirmed_copies_the_best_fitting_is_the_goal():
     assert PriorityRule().decide(_ctx(ikg, {0: 0.7, 1: 0.65})).node_id == 0
 
 
+def test_of_several_confirmed_copies_the_company_weighs_with_the_fit():
+    """The context test's share is added to the fit when every confirmed copy has one: the
+    nearer copy, its fit 0.05 lower, has the goal image's company round it (dev-D's dev-67-2:
+    fits 0.32 and 0.29, shares 0.56 and 0.67 for the copy and the goal chair). A copy whose
+    company's places are not seen yet (None) leaves the ranking to the fits, as does the
+    context test turned off."""
+    ikg = _two_copies()
+    fits = {0: 0.65, 1: 0.7}
+
+    def best(shares, **kw):
+        return PriorityRule().decide(_ctx(ikg, fits, goal_context=shares.__getitem__,
+                                          **kw)).node_id
+
+    assert best({0: 0.9, 1: 0.6}) == 0
+    assert best({0: 0.6, 1: 0.9}) == 1
+    assert best({0: 0.9, 1: None}) == 1
+    assert PriorityRule().decide(_ctx(ikg, fits)).node_id == 1            # no context test
+    off = DecisionConfig(goal_geometry_margin=0.1, goal_min_context=0.0)
+    ctx = DecisionContext(ikg, GoalDescription("Chair"), lambda c: 0.5, (0.0, 0.0), None,
+                          off, MutualNearestNeighbourMatcher(), goal_fit=fits.__getitem__,
+                          goal_context={0: 0.9, 1: 0.6}.__getitem__)
+    assert PriorityRule().decide(ctx).node_id == 1
+
+
 def test_done_at_one_copy_is_no_permission_for_another():
     ikg = _two_copies()
     fits = {0: 0.3, 1: 0.7}
