@@ -169,6 +169,11 @@ def compile_actions(path_xy: np.ndarray | Sequence[Sequence[float]], pose: Seque
     return actions
 
 
+#: a place this much beyond the radius still counts as within it (lattice_moves_within): the
+#: moves' rounding put a place at exactly 1 m from a target 1 m ahead at 1 m + 7e-15
+_WITHIN_TOLERANCE_M = 1e-9
+
+
 def lattice_moves_within(pose: Sequence[float], target_xy: Sequence[float], radius: float,
                          move_free: Callable[[tuple[float, float], tuple[float, float]], bool],
                          move_step: float = 0.25, rotate_step_deg: float = 90.0,
@@ -189,7 +194,8 @@ def lattice_moves_within(pose: Sequence[float], target_xy: Sequence[float], radi
     if distance is None:
         def distance(x: float, y: float) -> float:
             return math.hypot(tx - x, ty - y)
-    if distance(x0, y0) <= radius:
+    within = radius + _WITHIN_TOLERANCE_M
+    if distance(x0, y0) <= within:
         return []
     moves = ("MoveAhead", "MoveLeft", "MoveRight") if allow_strafe else ("MoveAhead",)
     headings = max(1, round(360.0 / rotate_step_deg))
@@ -203,7 +209,7 @@ def lattice_moves_within(pose: Sequence[float], target_xy: Sequence[float], radi
     tie = 0
     while heap:
         n_moves, n_turns, _, x, y, k, acts = heapq.heappop(heap)
-        if distance(x, y) <= radius:
+        if distance(x, y) <= within:
             return list(acts)
         yaw = yaw0 + math.radians(rotate_step_deg) * k
         options = [(m, *apply_action((x, y, yaw), m, move_step, rotate_step_deg)[:2], k)

@@ -3,7 +3,7 @@ import math
 import networkx as nx
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from dgn_ros.core.actions import (apply_action, compile_actions, lattice_moves_within,
                                   path_to_poses)
@@ -204,6 +204,7 @@ def test_lattice_moves_within_hand_cases():
 @settings(max_examples=40, deadline=None)
 @given(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(0.3, 1.0),
        st.sampled_from([0.0, math.pi / 2, math.pi, -math.pi / 2]), st.booleans())
+@example(1.0, 1.192092896e-07, 1.0, 0.0, False)   # the start 1 m + 7e-15 off: within
 def test_lattice_moves_end_within_the_radius(tx, ty, radius, yaw, strafe):
     acts = lattice_moves_within((0, 0, yaw), (tx, ty), radius, lambda a, b: True,
                                 allow_strafe=strafe, max_moves=12)
