@@ -645,16 +645,14 @@ class Navigator:
         fp = self.ikg.node(decision.node_id).get("footprint")
         return None if fp is None or not len(fp) else np.asarray(fp, np.float64)
 
-    def _goal_rivals(self, decision: Decision, footprint: np.ndarray | None,
+    def _goal_rivals(self, decision: Decision, footprint: np.ndarray,
                      robot_pose: Sequence[float]) -> list[np.ndarray]:
-        """The footprints of the goal node's look-alike copies
-        (:func:`~dgn_ros.core.decision.goal_look_alikes`) that stand near enough to it for a
-        place within ``success_radius_m`` of both (their nearest points at most twice the
-        radius apart): the ``GOAL_HEDGE_MAX_COPIES`` whose places fit the goal image's
-        layout best (the nearest without the place test); [] when the goal is not measured
-        by its footprint."""
-        if footprint is None or self.goal is None:
-            return []
+        """The footprints of the look-alike copies
+        (:func:`~dgn_ros.core.decision.goal_look_alikes`) of the goal node (its footprint
+        ``footprint``) that stand near enough to it for a place within ``success_radius_m``
+        of both (their nearest points at most twice the radius less a cell apart): the
+        ``GOAL_HEDGE_MAX_COPIES`` whose places fit the goal image's layout best (the nearest
+        without the place test)."""
         ctx = self._context(robot_pose)
         reach = 2.0 * (self.cfg.decision.success_radius_m - self.grid.resolution)
         near: list[tuple[float, np.ndarray]] = []
