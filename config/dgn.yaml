@@ -53,6 +53,8 @@ decision:                         # Sec. III-B
   goal_min_match_degree: 0.2
   goal_min_matches: 8
   goal_min_appearance: 0.3        # colour-histogram similarity (Bhattacharyya) for the goal; 0: off
+  goal_min_appearance_ringed: 0.15  # ... or this, with a ring (surround, below) goal_ring_vouch_margin above its bar; 0: off
+  goal_ring_vouch_margin: 0.3
   goal_min_surround: 0.6          # the same for the ring around it (tells copies of an asset apart); 0: off
   goal_min_surround_sole: 0.0     # ... or this for the one goal-category node while it is alone (a second withdraws it); 0: off (0.45 lost on holdout)
   goal_surround_min_coverage: 0.25  # goal_min_surround applies when the goal image holds this share of the goal's ring; 0: always

@@ -166,6 +166,17 @@ class DecisionConfig:
     #: guess at the budget's end. At 0.3 the test keeps 98 % of the goal instance's views and
     #: 4 % of other assets' (``benchmarks/measure_goal_cues.py``; 0.5: 91 % and 1 %).
     goal_min_appearance: float = field(default=0.3, metadata=value_range(0.0, 1.0))
+    #: ... or this, when the node's surround (below) reaches ``goal_ring_vouch_margin``
+    #: above its bar: the ring round the goal vouches for its colours. A sink whose own
+    #: colours reached 0.06-0.27 from the robot's views, its ring 0.62-0.82 against a bar of
+    #: 0.3, was taken 211 steps after it was first seen (dev-D's dev-86-2); a plant at
+    #: 0.27-0.29 with a ring of 0.94 against 0.6, 61 steps after (dev-18-1). At 0.15 with a
+    #: margin of 0.3, dev-D's decisions (a script outside the package recorded every
+    #: goal-category node's tests) would have confirmed the goal earlier in 9 episodes and
+    #: another instance first in none; 0: off.
+    goal_min_appearance_ringed: float = field(default=0.15, metadata=value_range(0.0, 1.0))
+    #: ... the margin above the surround bar (:func:`~dgn_ros.core.decision.goal_surround_bar`)
+    goal_ring_vouch_margin: float = field(default=0.3, metadata=value_range(0.0, 1.0))
     #: ... and when the histogram of its surroundings (a ring around its box) and the goal
     #: image's reach this (when both have one; 0: ignored). Copies of one asset look alike;
     #: their rooms and neighbours may not.

@@ -26,7 +26,8 @@ Both rules share the goal test and the exploration fallback:
 
 * the goal is *matched* by a goal-category node whose keypoints match the goal image
   (``goal_min_matches`` and ``goal_min_match_degree``), whose colour histogram resembles
-  the goal's (``goal_min_appearance``) and whose surroundings do (``goal_min_surround``, or
+  the goal's (``goal_min_appearance``, or ``goal_min_appearance_ringed`` with a ring far above
+  its bar: :func:`_ring_vouches`) and whose surroundings do (``goal_min_surround``, or
   ``goal_min_surround_sole`` for the one goal-category node while it is alone, or
   ``goal_min_surround_clipped`` for a goal filling its image: :func:`goal_surround_bar`), each
   test applied when both sides carry the feature; with the goal image's depth, a node whose
@@ -188,9 +189,11 @@ def goal_match_degrees(ctx: DecisionContext) -> dict[int, tuple[float, bool]]:
 
     Three tests, each applied only when both the goal and the node carry its feature: keypoints
     (``goal_min_matches`` matches with a match degree of at least ``goal_min_match_degree``),
-    appearance (colour-histogram similarity of at least ``goal_min_appearance``; 0 turns the
-    test off) and surround (the same for the ring around the instance, ``goal_min_surround``
-    or for a goal filling its image ``goal_min_surround_clipped`` (:func:`goal_surround_bar`):
+    appearance (colour-histogram similarity of at least ``goal_min_appearance``, or of
+    ``goal_min_appearance_ringed`` when the surround is ``goal_ring_vouch_margin`` above its
+    bar: :func:`_ring_vouches`; 0 turns the test off) and surround (the same for the ring
+    around the instance, ``goal_min_surround`` or for a goal filling its image
+    ``goal_min_surround_clipped`` (:func:`goal_surround_bar`):
     tells copies of one asset in different rooms apart; the one goal-category node - when
     no other is in the IKG but those left out as unreachable - needs only
     ``goal_min_surround_sole``: with no other instance in sight the test guards only
@@ -241,21 +244,38 @@ def _feature_tests(ctx: DecisionContext
             deg = match_degree(m, gd.shape[0], de.shape[0])
             degrees.append(deg)
             ok &= len(m) >= ctx.cfg.goal_min_matches and deg >= ctx.cfg.goal_min_match_degree
-        sim = appearance_similarity(goal.appearance, data.get("appearance", ())) \
+        app = appearance_similarity(goal.appearance, data.get("appearance", ())) \
             if use_app else None
-        if sim is not None:
-            degrees.append(sim)
-            ok &= sim >= ctx.cfg.goal_min_appearance
+        ring = appearance_similarity(goal.surround, data.get("surround", ())) \
+            if surround_bar > 0 else None
+        if app is not None:
+            degrees.append(app)
+            ok &= app >= ctx.cfg.goal_min_appearance or _ring_vouches(ctx.cfg, app, ring,
+                                                                       surround_bar)
         if ok:
             alike.append(nid)
-        sim = appearance_similarity(goal.surround, data.get("surround", ())) \
-            if surround_bar > 0 else None
-        if sim is not None:
-            degrees.append(sim)
-            surrounds[nid] = sim
-            ok &= sim >= surround_bar
+        if ring is not None:
+            degrees.append(ring)
+            surrounds[nid] = ring
+            ok &= ring >= surround_bar
         out[nid] = (float(np.mean(degrees)) if degrees else 0.0, bool(ok))
     return out, alike, surrounds
+
+
+def _ring_vouches(cfg: DecisionConfig, appearance: float, ring: float | None,
+                  surround_bar: float) -> bool:
+    """Whether a node whose colours fall short of ``goal_min_appearance`` passes the
+    appearance test all the same: they reach ``goal_min_appearance_ringed`` and the ring
+    round it matches the goal image's ``goal_ring_vouch_margin`` above the surround bar
+    (:func:`goal_surround_bar`). The goal image sees one face of the goal from within a
+    metre; the robot's views of a sink and of a plant gave colours of 0.06-0.29 while the
+    ring round them matched far above its bar, and each was taken only after a search of
+    the house (dev-D's dev-86-2, dev-18-1). The ring tells copies of one asset apart; here
+    it stands in for the colours, which tell assets apart."""
+    floor = cfg.goal_min_appearance_ringed
+    if floor <= 0 or ring is None or surround_bar <= 0:
+        return False
+    return appearance >= floor and ring >= surround_bar + cfg.goal_ring_vouch_margin
 
 
 def _placed_surround(ctx: DecisionContext, out: dict[int, tuple[float, bool]],

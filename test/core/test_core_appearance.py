@@ -276,6 +276,41 @@ def test_the_one_goal_category_node_passes_a_lower_surround_bar_until_a_second_i
         load_config(overrides={"decision.goal_min_surround_sole": 1.5})
 
 
+def test_a_ring_far_above_its_bar_vouches_for_colours_below_the_appearance_bar():
+    """goal_min_appearance_ringed: colours between it and goal_min_appearance pass when the
+    ring round the node matches goal_ring_vouch_margin above the surround bar."""
+    red, blue, green, grey = (np.zeros(HISTOGRAM_SIZE, np.float32) for _ in range(4))
+    red[0], blue[100], green[50], grey[150] = 50, 50, 50, 50
+    dull = red * 0.04 + blue * 0.96              # Bhattacharyya 0.2 with red: below 0.3
+    ikg = InternalKnowledgeGraph(["Sink"])
+    ikg.add_observations([
+        InstanceObservation("Sink", 1.0, (0, 0, 1, 1), np.array([2.0, 0, 0.4]),
+                            appearance=dull, surround=green),          # its ring: 1.0
+        InstanceObservation("Sink", 1.0, (0, 0, 1, 1), np.array([5.0, 0, 0.4]),
+                            appearance=dull, surround=green * 0.64 + grey * 0.36)])  # 0.8
+    goal = GoalDescription("Sink", appearance=red, surround=green)
+    assert appearance_similarity(red, dull) == pytest.approx(0.2)
+
+    def confirmed(**kw):
+        cfg = DecisionConfig(**{"goal_min_surround": 0.6, **kw})
+        m = goal_match_degrees(DecisionContext(ikg, goal, lambda c: 0.5, (0.0, 0.0), None,
+                                               cfg, MutualNearestNeighbourMatcher()))
+        return [nid for nid, (_, ok) in sorted(m.items()) if ok]
+
+    # the defaults: 0.2 >= 0.15 and a ring of 1.0 >= 0.6 + 0.3; the other's 0.8 is not enough
+    assert confirmed() == [0]
+    assert confirmed(goal_ring_vouch_margin=0.2) == [0, 1]
+    assert confirmed(goal_min_appearance_ringed=0.25) == []       # colours below the floor
+    assert confirmed(goal_min_appearance_ringed=0.0) == []        # off
+    # the ring cannot vouch where the surround test does not run
+    assert confirmed(goal_min_surround=0.0) == []
+    cfg = load_config().decision
+    assert (cfg.goal_min_appearance_ringed, cfg.goal_ring_vouch_margin) == (0.15, 0.3)
+    for key in ("goal_min_appearance_ringed", "goal_ring_vouch_margin"):
+        with pytest.raises(Exception, match=key):
+            load_config(overrides={f"decision.{key}": 1.5})
+
+
 def test_a_nearly_spent_budget_takes_the_best_guess_before_exploring():
     from dgn_ros.core.occupancy import OccupancyGrid
 
