@@ -344,7 +344,8 @@ class PlanningConfig:
     #: decision.goal_by_footprint, else of its node: the moves ended off the planned cell,
     #: or the last one bumped): first up to this many moves, searched on the places the
     #: actions reach, to 0.1 m inside that radius; back where they set off if one bumps, and
-    #: tried again round the bump, 3 times per goal node (0: off; Navigator._goal_hop). On
+    #: tried again round the bump, 3 times per goal node; the last search of each goes
+    #: through the edges of the bump marks (0: off; Navigator._goal_hop). On
     #: since stop 36, with the footprint: its approach ends nearer the radius than the
     #: centre's did. The bound of the hedge hop too (Navigator._hedge_hop, stop 40): at a
     #: Done within the radius, the moves to 0.1 m inside it of the goal's look-alike copies

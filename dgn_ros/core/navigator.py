@@ -95,6 +95,8 @@ class PlannedPath:
     inflation_m: float | None = None   # obstacles were inflated by this (None: the default)
     #: the pose a goal hop (Navigator._goal_hop) set off from; None for every other plan
     hop_from: tuple[float, float, float] | None = None
+    #: a goal hop planned through the edges of the bump marks (Navigator._free_beside_bumps)
+    beside_bumps: bool = False
 
 
 #: goal hops (Navigator._goal_hop) tried per goal node, each from where the first set off
@@ -223,6 +225,9 @@ class Navigator:
         #: hops on the action lattice made per goal node (see _goal_hop)
         self._goal_hops: dict[int, int] = {}
         self._hedged = False   # the hedge hop was made (this goal; see _hedge_hop)
+        #: the moves that bumped (see _mark_bump): where each would have ended, and the map
+        #: points its mark was put on
+        self._bumped_moves: list[tuple[tuple[float, float], np.ndarray]] = []
         self._step_xy: tuple[float, float] | None = None   # where the last step was decided
         self._driven_m = 0.0   # metres between the poses the steps were decided at
         #: the instance sub-target being driven to: (node id, where the robot was when it was
@@ -764,6 +769,8 @@ class Navigator:
 
     def _path_blocked(self, plan: PlannedPath, robot_xy: tuple[float, float]) -> bool:
         blocked = self._blocked(robot_xy, plan.inflation_m)
+        if plan.beside_bumps:
+            blocked = self._without_bump_marks(blocked)
         cells = np.array(plan.cells[1:], dtype=np.int64).reshape(-1, 2)
         inside = ((cells[:, 0] >= 0) & (cells[:, 0] < blocked.shape[0]) &
                   (cells[:, 1] >= 0) & (cells[:, 1] < blocked.shape[1]))
@@ -1067,6 +1074,8 @@ class Navigator:
         within ``success_radius_m - GOAL_HOP_FOOTPRINT_MARGIN_M`` of it instead: its points
         lie on the object, so that is within the radius of the object too (dev-60-2, a
         cell phone: a bump mark shut the way to 0.9 m, and the Done came 1.04 m from it).
+        With none of those, the last search goes through the edges of the bump marks
+        (:meth:`_free_beside_bumps`): a mark as wide as the robot shuts the next lane's cell.
         A hop cut short by a bump goes back to where it set off
         (:meth:`_back_from_failed_hop`); the bump is on the map now (:meth:`_mark_bump`), so
         the next Done there searches again round it, :data:`GOAL_HOP_TRIES` times per goal
@@ -1104,7 +1113,55 @@ class Navigator:
                     decision, kind="instance", is_goal=True, target_xy=node_xy,
                     reason=f"{decision.reason}; the last moves to within {radius:.2f} m")
                 return self._lattice_plan(pose, acts, dec, inflation, hop_from=pose)
+        if self._bumped_moves:
+            free = self._free_beside_bumps(pose)
+            for radius in radii:
+                if radius <= 0:
+                    continue
+                acts = lattice_moves_within(
+                    pose, node_xy, radius, free, p.move_step_m, p.rotate_step_deg,
+                    p.allow_strafe, p.goal_hop_max_moves,
+                    distance=lambda x, y: self._goal_distance(nid, (x, y)))
+                if acts:
+                    dec = dataclasses.replace(
+                        decision, kind="instance", is_goal=True, target_xy=node_xy,
+                        reason=f"{decision.reason}; the last moves to within {radius:.2f} m, "
+                               f"beside a bump")
+                    return self._lattice_plan(pose, acts, dec, 0.0, hop_from=pose,
+                                              beside_bumps=True)
         return None
+
+    def _free_beside_bumps(self, pose: tuple[float, float, float]
+                           ) -> Callable[[tuple[float, float], tuple[float, float]], bool]:
+        """The goal hop's last test of a move (:meth:`_goal_hop`): the map's occupied cells
+        block it, but those of the bump marks (:meth:`_mark_bump`) only where a move that
+        bumped would have ended. A mark is as wide as the robot, so that the planner keeps
+        off it; on the 0.1 m cells it also closes the lane one move to the side, which the
+        robot may fit. dev-D's dev-64-2 (a bowl) and dev-123-1 (a book) bumped 1.03 and
+        1.05 m from the goal, and said Done there: the one way within the radius was the
+        next lane, shut by the mark's edge at every inflation. A move there that bumps too
+        is marked, and the hop goes back and tries again (:data:`GOAL_HOP_TRIES`)."""
+        segment_free = self._segment_free(self._without_bump_marks(self._blocked(pose[:2], 0.0)))
+        ends = np.array([end for end, _ in self._bumped_moves], dtype=np.float64)
+        near = 0.5 * self.cfg.planning.move_step_m
+
+        def free(a: tuple[float, float], b: tuple[float, float]) -> bool:
+            if (np.hypot(ends[:, 0] - b[0], ends[:, 1] - b[1]) <= near).any():
+                return False
+            return segment_free(a, b)
+
+        return free
+
+    def _without_bump_marks(self, blocked: np.ndarray) -> np.ndarray:
+        """A copy of ``blocked`` with the cells of the bump marks free."""
+        assert self.grid is not None
+        out = blocked.copy()
+        if self._bumped_moves:
+            rc = self.grid.world_to_cells(np.concatenate([pts for _, pts in self._bumped_moves]))
+            inside = ((rc[:, 0] >= 0) & (rc[:, 0] < out.shape[0]) &
+                      (rc[:, 1] >= 0) & (rc[:, 1] < out.shape[1]))
+            out[rc[inside, 0], rc[inside, 1]] = False
+        return out
 
     def _hedge_hop(self, pose: tuple[float, float, float], decision: Decision
                    ) -> PlannedPath | None:
@@ -1201,7 +1258,8 @@ class Navigator:
 
     def _lattice_plan(self, pose: tuple[float, float, float], actions: list[str],
                       decision: Decision, inflation_m: float,
-                      hop_from: tuple[float, float, float] | None = None) -> PlannedPath:
+                      hop_from: tuple[float, float, float] | None = None,
+                      beside_bumps: bool = False) -> PlannedPath:
         """A plan of ``actions`` from ``pose``: the places they reach are its path."""
         p = self.cfg.planning
         at, xy = pose, [pose[:2]]
@@ -1215,7 +1273,7 @@ class Navigator:
         return PlannedPath(cells, path_to_poses(pts, at[2]), list(actions),
                            (len(xy) - 1) * p.move_step_m, decision,
                            goal_xy=(float(at[0]), float(at[1])), inflation_m=inflation_m,
-                           hop_from=hop_from)
+                           hop_from=hop_from, beside_bumps=beside_bumps)
 
     def _reapproach_max_m(self) -> float:
         """The longest way the robot takes to approach the goal once more from beyond the
@@ -1301,7 +1359,8 @@ class Navigator:
         a segment across the motion direction, as wide as the robot, just beyond the
         robot's rim - with full confidence, so the planner stops re-issuing the same blocked
         move (without this the robot re-plans the identical path and bumps until the step
-        limit)."""
+        limit). The move and its mark are kept too, for the goal hop's last search
+        (:meth:`_free_beside_bumps`)."""
         if self.grid is None:
             return
         p = self.cfg.planning
@@ -1319,3 +1378,4 @@ class Navigator:
         hits = int(math.ceil(self.cfg.grid.max_log_odds / self.cfg.grid.hit_log_odds))
         for _ in range(hits):
             self.grid.mark_obstacles(pts)
+        self._bumped_moves.append(((x + p.move_step_m * ux, y + p.move_step_m * uy), pts))

@@ -929,14 +929,14 @@ def test_a_path_cut_short_is_planned_again_to_the_same_instance(ekg, keep):
         assert max(abs(p[1]) for p in nav._state.plan.poses) > 0.5
 
 
-def _at_approach_point(ekg, hop_moves, pillow_xy=(1.2, 0.0), wall=None):
+def _at_approach_point(ekg, hop_moves, pillow_xy=(1.2, 0.0), wall=None, origin=(-2.0, -2.0)):
     """A robot at (0, 0) facing +x, stopped at its approach point for a pillow (the goal)
     beyond success_radius_m of it, as when the moves ended off the planned cell; the map
-    is free but for ``wall`` (occupied map points)."""
+    is free but for ``wall`` (occupied map points); its cells start at ``origin``."""
     nav = Navigator(load_config(overrides={"planning.goal_hop_max_moves": hop_moves,
                                            "navigator.scan_at_start": False}), ekg)
     nav.set_goal(GoalDescription("Pillow"))
-    grid = OccupancyGrid(0.1, (-2.0, -2.0), (40, 60))
+    grid = OccupancyGrid(0.1, origin, (40, 60))
     xs, ys = np.meshgrid(np.arange(-1.95, 3.95, 0.05), np.arange(-1.95, 1.95, 0.05))
     grid.mark_free(np.stack([xs.ravel(), ys.ravel()], 1))
     if wall is not None:
@@ -1013,6 +1013,26 @@ def test_a_hop_that_bumps_goes_back_and_says_done_where_it_set_off(ekg):
     nav, seen = _at_approach_point(ekg, 4, pillow_xy=(0.95, 0.0))
     assert nav._goal_hop((0.0, 0.0, 0.0), dataclasses.replace(
         done, node_id=nav.ikg.nodes_of("Pillow")[0])) is None
+
+
+def test_a_hop_round_a_bump_takes_the_next_lane_which_the_mark_only_grazes(ekg):
+    """A post stands in the robot's lane 0.4 m ahead, unseen; the hop's second move bumps
+    into it and the robot goes back. The bump's mark, as wide as the robot, also covers the
+    0.1 m cell of the next lane 0.25 m to the side (the map's cells start 0.03 m off the
+    moves' lattice), the one way within three moves to 0.9 m of the pillow, and the robot
+    said Done 1.28 m off (dev-D's dev-64-2 and dev-123-1, 1.03 and 1.05 m from a bowl and a
+    book). The last try goes through the mark's edge, never to where the bumped move would
+    have ended, and ends within the radius."""
+    post = lambda a, b: b[0] > 0.3 and abs(b[1]) < 0.1
+    nav, seen = _at_approach_point(ekg, 3, pillow_xy=(1.2, 0.45), origin=(-2.0, -2.03))
+    pose, acts = _until_done(nav, seen, bumps=post, steps=40)
+    assert math.hypot(pose[0] - 1.2, pose[1] - 0.45) <= 0.9
+    assert pose[:2] == pytest.approx((0.5, 0.25))
+    assert [end for end, _ in nav._bumped_moves] == [pytest.approx((0.5, 0.0))]
+    # the lane's last cell is the mark's: blocked at every inflation but for the last try
+    blocked = nav._blocked((0.0, 0.0), 0.0)
+    r, c = nav.grid.world_to_cell(0.5, 0.25)
+    assert blocked[r, c] and not nav._without_bump_marks(blocked)[r, c]
 
 
 def test_the_goal_behind_a_counter_edge_is_approached_at_the_thinner_inflation(ekg):
