@@ -95,7 +95,8 @@ planning:                         # Sec. III-C
   rotate_step_deg: 90.0
   allow_strafe: true
   max_actions: 400
-  goal_hop_max_moves: 4             # a Done at the approach point beyond success_radius_m of the goal (its footprint, else its node): up to this many moves to 0.1 m inside it first (back if one bumps); a Done within it: up to this many to 0.9 m of its look-alike copies near it too (once per goal); 0: off
+  goal_hop_max_moves: 4             # a Done at the approach point beyond success_radius_m of the goal (its footprint, else its node): up to this many moves to 0.1 m inside it first (back if one bumps; last through the edges of the bump marks); 0: off
+  hedge_hop_max_moves: 6            # a Done within success_radius_m of the goal: up to this many moves to 0.9 m of its look-alike copies near it too (once per goal); 0: off
 
 navigator:                        # ablations (Table III), look-around scans
   use_ekg: true

@@ -347,10 +347,13 @@ class PlanningConfig:
     #: tried again round the bump, 3 times per goal node; the last search of each goes
     #: through the edges of the bump marks (0: off; Navigator._goal_hop). On
     #: since stop 36, with the footprint: its approach ends nearer the radius than the
-    #: centre's did. The bound of the hedge hop too (Navigator._hedge_hop, stop 40): at a
-    #: Done within the radius, the moves to 0.1 m inside it of the goal's look-alike copies
-    #: near it as well, once per goal.
+    #: centre's did.
     goal_hop_max_moves: int = field(default=4, metadata=value_range(0, 20))
+    #: At a Done within the success radius of the goal, up to this many moves to 0.1 m inside
+    #: it of the goal's look-alike copies near it as well, once per goal (the hedge hop,
+    #: Navigator._hedge_hop, stop 40; 0: off). 6 rather than goal_hop_max_moves' 4 (stop 42):
+    #: round a table the place near two chairs is often five moves off.
+    hedge_hop_max_moves: int = field(default=6, metadata=value_range(0, 20))
 
 
 @dataclass

@@ -1165,7 +1165,7 @@ class Navigator:
 
     def _hedge_hop(self, pose: tuple[float, float, float], decision: Decision
                    ) -> PlannedPath | None:
-        """The fewest moves (``planning.goal_hop_max_moves``) to a place within
+        """The fewest moves (``planning.hedge_hop_max_moves``) to a place within
         ``success_radius_m - GOAL_HOP_MARGIN_M`` of the goal node and of as many of its
         look-alike copies near it as can be (:meth:`_goal_rivals`, at most
         ``GOAL_HEDGE_MAX_COPIES``, best first), at a Done the robot says within the radius
@@ -1181,7 +1181,7 @@ class Navigator:
         p = self.cfg.planning
         nid = decision.node_id
         footprint = self._goal_footprint(decision)
-        if self._hedged or p.goal_hop_max_moves <= 0 or footprint is None or \
+        if self._hedged or p.hedge_hop_max_moves <= 0 or footprint is None or \
                 self.grid is None:
             return None
         success = self.cfg.decision.success_radius_m
@@ -1209,7 +1209,7 @@ class Navigator:
 
                 acts = lattice_moves_within(pose, node_xy, radius, free, p.move_step_m,
                                             p.rotate_step_deg, p.allow_strafe,
-                                            p.goal_hop_max_moves, distance=distance)
+                                            p.hedge_hop_max_moves, distance=distance)
                 if acts:
                     dec = dataclasses.replace(
                         decision, kind="instance", is_goal=True, target_xy=node_xy,
@@ -1249,7 +1249,8 @@ class Navigator:
             return None
         start = plan.hop_from
         acts = lattice_moves_within(pose, start[:2], 1e-3, lambda a, b: True, p.move_step_m,
-                                    p.rotate_step_deg, p.allow_strafe, p.goal_hop_max_moves)
+                                    p.rotate_step_deg, p.allow_strafe,
+                                    max(p.goal_hop_max_moves, p.hedge_hop_max_moves))
         if not acts:
             return None
         dec = dataclasses.replace(plan.decision,

@@ -255,12 +255,13 @@ def _chair(x0, y0, appearance):
                                appearance=np.asarray(appearance, np.float32))
 
 
-def _done_beside_two_chairs(ekg, rival_y, rival_appearance):
+def _done_beside_two_chairs(ekg, rival_y, rival_appearance, overrides=None):
     """A robot at (0, 0) facing +x, 0.7 m from chair A (x 0.7-1.1, y -0.2-0.2), with a
     second chair at x 0.7-1.1 from ``rival_y``: the actions until Done and the distances
     from there to the two chairs."""
     red = [1.0, 0.0, 0.0, 0.0]
-    nav = Navigator(load_config(overrides={"navigator.scan_at_start": False}), ekg)
+    nav = Navigator(load_config(overrides={"navigator.scan_at_start": False,
+                                           **(overrides or {})}), ekg)
     nav.set_goal(GoalDescription("Chair", appearance=np.asarray(red, np.float32)))
     nav.grid = _free_room((-2.0, -2.0), (40, 40))
     seen = [_chair(0.7, -0.2, red), _chair(0.7, rival_y, rival_appearance)]
@@ -288,4 +289,17 @@ def test_a_done_beside_a_look_alike_copy_moves_within_the_radius_of_both(ekg):
     assert acts == [] and near_a <= 0.75 and near_b > 1.0
     acts, near_a, near_b = _done_beside_two_chairs(ekg, 2.2, [1.0, 0.0, 0.0, 0.0])
     assert acts == [] and near_b > 2.0
+
+
+def test_the_hedge_hop_goes_up_to_its_own_bound_of_moves(ekg):
+    """planning.hedge_hop_max_moves (6): a copy 1.3 m beside the chair the robot stands
+    0.7 m from has its nearest place within 0.9 m of both five moves off (round a table the
+    place near two chairs is often that far: dev-D's dev-25-0, a Done 1.39 m from the goal
+    chair at stop 41). The goal hop's bound of 4 used to bound the hedge too: no hedge."""
+    red = [1.0, 0.0, 0.0, 0.0]
+    acts, near_a, near_b = _done_beside_two_chairs(ekg, 1.5, red)
+    assert sum(a.startswith("Move") for a in acts) == 5 and near_a <= 0.9 and near_b <= 0.9
+    acts, near_a, near_b = _done_beside_two_chairs(ekg, 1.5, red,
+                                                   {"planning.hedge_hop_max_moves": 4})
+    assert acts == [] and near_b > 1.0
 
