@@ -1097,38 +1097,29 @@ class Navigator:
         radii = [success - GOAL_HOP_MARGIN_M]
         if self._goal_footprint(decision) is not None:
             radii.append(success - GOAL_HOP_FOOTPRINT_MARGIN_M)
-        for radius in radii:
+        inflations = sorted({p.robot_radius_m, self._thin_inflation_m(), 0.0}, reverse=True)
+        searches = [(radius, inflation, False) for radius in radii for inflation in inflations]
+        if self._bumped_moves:
+            searches += [(radius, 0.0, True) for radius in radii]
+        tests: dict[tuple[float, bool], Callable] = {}
+        for radius, inflation, beside in searches:
             if radius <= 0:
                 continue
-            for inflation in sorted({p.robot_radius_m, self._thin_inflation_m(), 0.0},
-                                    reverse=True):
-                free = self._segment_free(self._blocked(pose[:2], inflation))
-                acts = lattice_moves_within(
-                    pose, node_xy, radius, free, p.move_step_m, p.rotate_step_deg,
-                    p.allow_strafe, p.goal_hop_max_moves,
-                    distance=lambda x, y: self._goal_distance(nid, (x, y)))
-                if not acts:
-                    continue
-                dec = dataclasses.replace(
-                    decision, kind="instance", is_goal=True, target_xy=node_xy,
-                    reason=f"{decision.reason}; the last moves to within {radius:.2f} m")
-                return self._lattice_plan(pose, acts, dec, inflation, hop_from=pose)
-        if self._bumped_moves:
-            free = self._free_beside_bumps(pose)
-            for radius in radii:
-                if radius <= 0:
-                    continue
-                acts = lattice_moves_within(
-                    pose, node_xy, radius, free, p.move_step_m, p.rotate_step_deg,
-                    p.allow_strafe, p.goal_hop_max_moves,
-                    distance=lambda x, y: self._goal_distance(nid, (x, y)))
-                if acts:
-                    dec = dataclasses.replace(
-                        decision, kind="instance", is_goal=True, target_xy=node_xy,
-                        reason=f"{decision.reason}; the last moves to within {radius:.2f} m, "
-                               f"beside a bump")
-                    return self._lattice_plan(pose, acts, dec, 0.0, hop_from=pose,
-                                              beside_bumps=True)
+            if (inflation, beside) not in tests:
+                tests[inflation, beside] = self._free_beside_bumps(pose) if beside else \
+                    self._segment_free(self._blocked(pose[:2], inflation))
+            acts = lattice_moves_within(
+                pose, node_xy, radius, tests[inflation, beside], p.move_step_m,
+                p.rotate_step_deg, p.allow_strafe, p.goal_hop_max_moves,
+                distance=lambda x, y: self._goal_distance(nid, (x, y)))
+            if not acts:
+                continue
+            where = ", beside a bump" if beside else ""
+            dec = dataclasses.replace(
+                decision, kind="instance", is_goal=True, target_xy=node_xy,
+                reason=f"{decision.reason}; the last moves to within {radius:.2f} m{where}")
+            return self._lattice_plan(pose, acts, dec, inflation, hop_from=pose,
+                                      beside_bumps=beside)
         return None
 
     def _free_beside_bumps(self, pose: tuple[float, float, float]
