@@ -288,6 +288,22 @@ class Navigator:
         if self.cfg.navigator.scan_at_start:
             self._state.scan_turns = self._full_circle_turns() - 1
 
+    @property
+    def activity(self) -> str:
+        """What the action just returned is for, by the plan it follows: ``"goal"`` (the way
+        to a goal-category instance, its hops included), ``"prompt"`` (to an instance of
+        another category, Eq. 5's prompt), ``"explore"`` (to a frontier or, none left, a
+        place not yet visited) or ``""`` (no plan: a turn on the spot, or Done). The
+        evaluation sums the metres driven under each (``EpisodeResult.driven_m``): most of
+        an SPL lost in a success is driven before the goal is in view, and this says on
+        which part of the search."""
+        plan = self._state.plan
+        if plan is None:
+            return ""
+        if plan.decision.is_goal:
+            return "goal"
+        return {"instance": "prompt", "explore": "explore"}.get(plan.decision.kind, "")
+
     def prior(self, category: str) -> float:
         """P(category | goal category), or the random prompt of the w/o-EKG ablation."""
         if self.goal is None:

@@ -10,6 +10,11 @@ Per agent and target category: episodes, SR, SPL, the failures split into a *wro
 *errors* (the episode could not run), the mean shortest path, and the category's *share of the
 SPL lost*: ``sum(1 - SPL_i) / N`` over its episodes, N being all of the agent's episodes, so
 that the shares add up to ``100 - SPL``.
+
+And where the successes drove: per agent that names its activities
+(``EpisodeResult.driven_m``), the metres its successes drove under each against their
+shortest paths. A success loses SPL only by driving more than its shortest path; on dev-D
+(stop 43) DGN's 362 successes drove 7,478 m against 3,299 m, 5,420 m of it exploring.
 """
 
 from __future__ import annotations
@@ -87,4 +92,58 @@ def breakdown_markdown(breakdown: dict[str, Sequence[CategoryRow]]) -> str:
                          f"{row.spl:.1f} | {row.wrong_done} | {row.out_of_steps} | "
                          f"{row.errors} | {row.mean_shortest_m:.1f} | "
                          f"{row.spl_lost_share:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+#: the activities in the order the driving table lists them (others follow, by name)
+ACTIVITY_ORDER = ("goal", "prompt", "explore", "other")
+
+
+@dataclass
+class DrivingRow:
+    """One agent's successes: their count, shortest paths, what they drove and under what."""
+
+    agent: str
+    successes: int
+    shortest_m: float
+    driven_m: float
+    by_activity: dict[str, float]
+
+
+def driving_breakdown(results: Iterable[EpisodeResult]) -> list[DrivingRow]:
+    """A row per agent whose results name activities (``driven_m``), over its successes."""
+    by_agent: dict[str, list[EpisodeResult]] = {}
+    for r in results:
+        by_agent.setdefault(r.agent, []).append(r)
+    rows = []
+    for agent, rs in by_agent.items():
+        if not any(r.driven_m for r in rs):
+            continue
+        won = [r for r in rs if r.success]
+        metres: dict[str, float] = {}
+        for r in won:
+            for key, m in r.driven_m.items():
+                metres[key] = metres.get(key, 0.0) + float(m)
+        rows.append(DrivingRow(agent, len(won), sum(r.shortest_path_length for r in won),
+                               sum(r.path_length for r in won), metres))
+    return rows
+
+
+def driving_markdown(rows: Sequence[DrivingRow]) -> str:
+    """The driving breakdown as Markdown ("" when no agent names its activities)."""
+    if not rows:
+        return ""
+    keys = [k for k in ACTIVITY_ORDER if any(k in r.by_activity for r in rows)]
+    keys += sorted({k for r in rows for k in r.by_activity} - set(keys))
+    lines = ["## Where the successes drove", "",
+             "Metres driven by the successful episodes, in all and under each activity the "
+             "agent named (goal: to a goal-category instance; prompt: to an instance of another "
+             "category, Eq. 5; explore: to a frontier or a place not yet visited; other: a "
+             "move under none), against their shortest paths.", "",
+             "| Agent | Successes | Shortest paths (m) | Driven (m) | "
+             + " | ".join(f"{k} (m)" for k in keys) + " |",
+             "| --- | ---: | ---: | ---: | " + " | ".join("---:" for _ in keys) + " |"]
+    for r in rows:
+        lines.append(f"| {r.agent} | {r.successes} | {r.shortest_m:.1f} | {r.driven_m:.1f} | "
+                     + " | ".join(f"{r.by_activity.get(k, 0.0):.1f}" for k in keys) + " |")
     return "\n".join(lines) + "\n"

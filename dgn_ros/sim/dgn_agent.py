@@ -147,6 +147,11 @@ class DGNAgent:
         self.navigator.set_goal(self.goal, episode.max_steps)
         self.goal_category = self.navigator.goal.category  # recorded with the result
 
+    @property
+    def activity(self) -> str:
+        """What the last action was for (:attr:`Navigator.activity`)."""
+        return self.navigator.activity if self.goal is not None else ""
+
     def act(self, frame: Frame | None) -> str:
         assert frame is not None
         if self.goal is None:

@@ -31,7 +31,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from dgn_ros.sim.breakdown import breakdown_markdown, category_breakdown
+from dgn_ros.sim.breakdown import (breakdown_markdown, category_breakdown, driving_breakdown,
+                                   driving_markdown)
 from dgn_ros.sim.config import (KEYPOINT_BACKENDS, PERCEPTION_MODES, SimConfigError,
                                 load_config, with_overrides)
 from dgn_ros.sim.episodes import (Episode, EpisodeError, load_episodes, save_episodes,
@@ -320,12 +321,16 @@ def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header:
                     "houses_used": sum(1 for o in outcomes if not o.skipped),
                     "perception": config.evaluation.perception}
     by_category = category_breakdown(results)
+    driving = driving_breakdown(results)
+    driving_md = driving_markdown(driving)
     write_text_atomic(out / "results.md", markdown_table(summaries, skipped, table_header)
-                      + "\n" + breakdown_markdown(by_category))
+                      + "\n" + breakdown_markdown(by_category)
+                      + ("\n" + driving_md if driving_md else ""))
     write_json_atomic(out / "summary.json", {
         "summaries": [dataclasses.asdict(s) for s in summaries], "skipped": skipped,
         "by_category": {agent: [dataclasses.asdict(row) for row in rows]
                         for agent, rows in by_category.items()},
+        "driving": [dataclasses.asdict(row) for row in driving],
         "episodes": len(episodes), "wall_s": wall_s, "agent_episodes_run": ran,
         "episodes_per_minute": (ran / wall_s * 60.0) if wall_s > 0 else 0.0,
         **run_header})

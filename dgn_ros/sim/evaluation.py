@@ -62,6 +62,10 @@ class EpisodeResult:
     #: the category the agent searched for, as it recognised it from the goal image ("" for
     #: blind agents); differs from target_category when goal recognition failed
     goal_category: str = ""
+    #: metres driven under each activity the agent names (its ``activity`` after each action:
+    #: the DGN agents' "goal", "prompt", "explore"; "other" for a move with none); empty for
+    #: an agent that names none
+    driven_m: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -76,6 +80,7 @@ def run_episode(sim: HouseSimulator, episode: Episode, agent: Any, agent_name: s
     actions: list[str] = []
     decision_ms: list[float] = []
     path = 0.0
+    driven: dict[str, float] = {}
     collisions = 0
     called_done = False
     for _ in range(episode.max_steps):
@@ -83,6 +88,7 @@ def run_episode(sim: HouseSimulator, episode: Episode, agent: Any, agent_name: s
         t0 = time.perf_counter()
         action = agent.act(frame)
         decision_ms.append((time.perf_counter() - t0) * 1000.0)
+        activity = getattr(agent, "activity", None)
         actions.append(action)
         if action == "Done":
             called_done = True
@@ -92,7 +98,11 @@ def run_episode(sim: HouseSimulator, episode: Episode, agent: Any, agent_name: s
         if not moved and action != "Done":
             collisions += 1
         after = sim.pose
-        path += math.hypot(after[0] - before[0], after[1] - before[1])
+        metres = math.hypot(after[0] - before[0], after[1] - before[1])
+        path += metres
+        if activity is not None and metres > 0:
+            key = activity or "other"
+            driven[key] = driven.get(key, 0.0) + metres
         trajectory.append(list(after))
     x, y, _ = sim.pose
     dist = episode.distance_to_target(x, y)
@@ -107,7 +117,7 @@ def run_episode(sim: HouseSimulator, episode: Episode, agent: Any, agent_name: s
         final_distance=float(dist), decision_ms_mean=float(ms.mean()),
         decision_ms_p95=float(np.percentile(ms, 95)), collisions=collisions,
         trajectory=trajectory, actions=actions, error=str(getattr(agent, "failure", "") or ""),
-        goal_category=str(getattr(agent, "goal_category", "") or ""))
+        goal_category=str(getattr(agent, "goal_category", "") or ""), driven_m=driven)
 
 
 @dataclass

@@ -227,6 +227,36 @@ def test_the_goal_hop_moves_to_within_the_success_radius_of_the_footprint(ekg):
     assert moves(False)[0] == ["MoveAhead", "MoveAhead"]
 
 
+def test_the_navigator_names_what_each_move_is_for(ekg, monkeypatch):
+    """Navigator.activity, which the evaluation sums the metres under: the way to a frontier
+    is "explore", the goal hop "goal", and a turn of the scan or the Done (no plan) ""."""
+    nav = Navigator(load_config(), ekg)
+    nav.set_goal(GoalDescription("Bed"))
+    nav.grid = _free_room((-2.0, -2.0), (40, 60))
+    nav.grid.log_odds[:, 45:] = 0.0                       # unknown beyond x = 2.5: a frontier
+    pose, seen, steps = (0.0, 0.0, 0.0), [], []
+    assert nav.activity == ""
+    for t in range(8):
+        a = nav.step(seen, None, None, None, pose, stamp=float(t))
+        steps.append((a, nav.activity))
+        pose = apply_action(pose, a)
+    assert steps[:3] == [("RotateLeft", "")] * 3                 # the scan at the start
+    assert {act for _, act in steps[3:]} == {"explore"}          # then the way east
+    assert any(a == "MoveAhead" for a, _ in steps[3:])
+    log = []
+    real_step = Navigator.step
+
+    def step(self, *args, **kwargs):
+        a = real_step(self, *args, **kwargs)
+        log.append((a, self.activity))
+        return a
+
+    monkeypatch.setattr(Navigator, "step", step)
+    _hop_to_the_bench(ekg, True, _free_room((-2.0, -2.0), (40, 60)),
+                      (1.3, 0.0, 0.4), _box_points(1.05, 1.6, -0.2, 0.2))
+    assert log == [("MoveAhead", "goal"), ("Done", "")]
+
+
 def test_the_goal_hop_settles_for_just_inside_the_radius_of_the_footprint(ekg):
     """No place within 0.9 m of the footprint in reach (a wall of occupied cells 0.45 m ahead,
     longer than four moves can go round): the hop takes the move to 0.95 m of the bench, just

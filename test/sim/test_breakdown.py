@@ -2,7 +2,8 @@
 
 import pytest
 
-from dgn_ros.sim.breakdown import breakdown_markdown, category_breakdown, failure_kind
+from dgn_ros.sim.breakdown import (breakdown_markdown, category_breakdown, driving_breakdown,
+                                   driving_markdown, failure_kind)
 from dgn_ros.sim.evaluation import EpisodeResult
 
 
@@ -42,3 +43,24 @@ def test_rows_by_hand_and_the_shares_add_up():
     assert "### dgn" in md and "### oracle" in md
     assert "| Chair | 2 | 50.0 | 25.0 | 1 | 0 | 0 | 4.0 | 30.0 |" in md
     assert md.index("| Chair |") < md.index("| Bed |") < md.index("| Sink |")
+
+
+def test_where_the_successes_drove_by_hand():
+    """The driving table sums the successes' metres under each activity (a failure's are
+    left out) and lists no agent that names none (the oracle's results carry no driven_m)."""
+    a = result("1", "Chair", True, 0.5)
+    a.driven_m = {"explore": 3.0, "goal": 2.0}
+    b = result("2", "Bed", True, 0.8)
+    b.driven_m = {"goal": 1.5, "prompt": 0.5, "other": 0.3}
+    c = result("3", "Bed", False, 0.0)
+    c.driven_m = {"explore": 40.0}
+    rows = driving_breakdown([a, b, c, result("4", "Sink", True, 1.0, agent="oracle")])
+    assert [r.agent for r in rows] == ["dgn"]
+    (row,) = rows
+    assert row.successes == 2 and row.shortest_m == 8.0 and row.driven_m == 10.0
+    assert row.by_activity == {"explore": 3.0, "goal": 3.5, "prompt": 0.5, "other": 0.3}
+    md = driving_markdown(rows)
+    assert "| Agent | Successes | Shortest paths (m) | Driven (m) | goal (m) | prompt (m) | " \
+           "explore (m) | other (m) |" in md
+    assert "| dgn | 2 | 8.0 | 10.0 | 3.5 | 0.5 | 3.0 | 0.3 |" in md
+    assert driving_markdown(driving_breakdown([result("5", "Sink", True, 1.0)])) == ""

@@ -96,6 +96,8 @@ def test_cli_writes_table_pictures_and_counts_bad_house(tmp_path, capsys):
     assert sum(row["episodes"] for row in walk) == summary["episodes"]
     random_spl = [s for s in summary["summaries"] if s["agent"] == "random"][0]["spl"]
     assert sum(row["spl_lost_share"] for row in walk) == pytest.approx(100.0 - random_spl)
+    # neither agent names what its moves are for: no table of where the successes drove
+    assert "## Where the successes drove" not in table and summary["driving"] == []
     # the two agents of one run, compared episode by episode: the oracle wins every episode
     # the random walk failed
     assert compare.main([str(out), str(out), "--agent", "random", "--agent-b", "oracle"]) == 0
@@ -143,6 +145,9 @@ def test_dgn_agents_run_on_the_core_navigator():
     r = out.results[0]
     assert not r.error and set(r.actions) <= set(ACTIONS) and 0 < len(r.actions) <= 60
     assert 0.0 <= r.spl <= 1.0 and r.decision_ms_mean > 0.0
+    # the metres driven under each of the navigator's activities add up to the path
+    assert set(r.driven_m) <= {"goal", "prompt", "explore", "other"}
+    assert sum(r.driven_m.values()) == pytest.approx(r.path_length)
 
 
 def test_goal_image_with_nothing_recognised_fails_without_ground_truth():
