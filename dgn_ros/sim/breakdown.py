@@ -22,7 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
-from dgn_ros.sim.evaluation import EpisodeResult
+from dgn_ros.sim.evaluation import EpisodeResult, results_by_agent
 
 
 @dataclass
@@ -51,11 +51,8 @@ def failure_kind(r: EpisodeResult) -> str | None:
 
 def category_breakdown(results: Iterable[EpisodeResult]) -> dict[str, list[CategoryRow]]:
     """agent -> its rows, the categories that cost most SPL first (then by name)."""
-    by_agent: dict[str, list[EpisodeResult]] = {}
-    for r in results:
-        by_agent.setdefault(r.agent, []).append(r)
     out: dict[str, list[CategoryRow]] = {}
-    for agent, rs in by_agent.items():
+    for agent, rs in results_by_agent(results).items():
         by_cat: dict[str, list[EpisodeResult]] = {}
         for r in rs:
             by_cat.setdefault(r.target_category, []).append(r)
@@ -112,11 +109,8 @@ class DrivingRow:
 
 def driving_breakdown(results: Iterable[EpisodeResult]) -> list[DrivingRow]:
     """A row per agent whose results name activities (``driven_m``), over its successes."""
-    by_agent: dict[str, list[EpisodeResult]] = {}
-    for r in results:
-        by_agent.setdefault(r.agent, []).append(r)
     rows = []
-    for agent, rs in by_agent.items():
+    for agent, rs in results_by_agent(results).items():
         if not any(r.driven_m for r in rs):
             continue
         won = [r for r in rs if r.success]

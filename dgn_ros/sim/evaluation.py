@@ -16,7 +16,7 @@ import time
 import traceback
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 import numpy as np
 
@@ -250,12 +250,17 @@ class AgentSummary:
     spl_ci95: float = 0.0
 
 
-def summarise(results: list[EpisodeResult]) -> list[AgentSummary]:
+def results_by_agent(results: Iterable[EpisodeResult]) -> dict[str, list[EpisodeResult]]:
+    """agent -> its results, the agents in the order their first result came."""
     by_agent: dict[str, list[EpisodeResult]] = {}
     for r in results:
         by_agent.setdefault(r.agent, []).append(r)
+    return by_agent
+
+
+def summarise(results: list[EpisodeResult]) -> list[AgentSummary]:
     out = []
-    for name, rs in by_agent.items():
+    for name, rs in results_by_agent(results).items():
         steps = np.array([len(r.actions) for r in rs], float)
         ms = np.array([r.decision_ms_mean for r in rs], float)
         out.append(AgentSummary(
