@@ -194,8 +194,12 @@ class OccupancyGrid:
         add_left = int(np.ceil((x0 - x_min + m) / res)) if x_min < x0 else 0
         add_bottom = int(np.ceil((y0 - y_min + m) / res)) if y_min < y0 else 0
         x1, y1 = x0 + nx * res, y0 + ny * res
-        add_right = int(np.ceil((x_max - x1 + m) / res)) if x_max >= x1 else 0
-        add_top = int(np.ceil((y_max - y1 + m) / res)) if y_max >= y1 else 0
+        # world_to_cells' own rounding decides: a point a hair inside the top edge
+        # (4.999999999999999 on a grid from -5 to 5) falls in the cell beyond it
+        col_max = int(np.floor((x_max - x0) / res))
+        row_max = int(np.floor((y_max - y0) / res))
+        add_right = int(np.ceil((x_max - x1 + m) / res)) if x_max >= x1 or col_max >= nx else 0
+        add_top = int(np.ceil((y_max - y1 + m) / res)) if y_max >= y1 or row_max >= ny else 0
         if not (add_left or add_bottom or add_right or add_top):
             return False
         pad = ((add_bottom, add_top), (add_left, add_right))

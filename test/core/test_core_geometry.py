@@ -103,6 +103,18 @@ def test_grid_grows_and_keeps_alignment():
     assert g.cell_to_world(r, c) == pytest.approx((0.55, 0.55))
 
 
+def test_grid_grows_for_a_point_a_hair_inside_its_edge():
+    """A point just short of the top edge that world_to_cells' rounding puts in the cell
+    beyond it (4.999999999999999 on a grid from -5 to 5: a depth point cut at the 5 m range
+    from the first pose) must grow the grid, not index past it."""
+    g = OccupancyGrid.around(0.0, 0.0, GridConfig())
+    x1 = g.origin[0] + g.shape[1] * g.resolution
+    edge = float(np.nextafter(x1, -np.inf))
+    assert g.world_to_cells(np.array([[edge, edge]]))[0, 1] == g.shape[1]  # the rounding
+    g.mark_free(np.array([[edge, edge]]))
+    assert g.free()[g.world_to_cell(edge, edge)]
+
+
 def _camera_pose(x, y, z, yaw):
     """T_map_camera of an optical frame at (x, y, z) looking along map yaw (level)."""
     c, s = math.cos(yaw), math.sin(yaw)
