@@ -97,6 +97,7 @@ planning:                         # Sec. III-C
   max_actions: 400
   goal_hop_max_moves: 4             # a Done at the approach point beyond success_radius_m of the goal (its footprint, else its node): up to this many moves to 0.1 m inside it first (back if one bumps; last through the edges of the bump marks); 0: off
   hedge_hop_max_moves: 6            # a Done within success_radius_m of the goal: up to this many moves to 0.9 m of its look-alike copies near it too (once per goal); 0: off
+  goal_stop_within_m: 0.9           # on the way to a confirmed goal with no copy near it: Done as soon as it is this near (its footprint); 0: drive the path to its end
 
 navigator:                        # ablations (Table III), look-around scans
   use_ekg: true

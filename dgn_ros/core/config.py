@@ -354,6 +354,14 @@ class PlanningConfig:
     #: Navigator._hedge_hop, stop 40; 0: off). 6 rather than goal_hop_max_moves' 4 (stop 42):
     #: round a table the place near two chairs is often five moves off.
     hedge_hop_max_moves: int = field(default=6, metadata=value_range(0, 20))
+    #: On the way to a confirmed goal node with no other goal-category node near it
+    #: (Navigator._near_enough_to_stop), decide again (and say Done there) as soon as the
+    #: robot stands this near it (its footprint with decision.goal_by_footprint), instead of
+    #: driving on to the end of the approach ring's path (0: off, the path is driven to its
+    #: end; stop 44). The ring is approach_radius_m, and the path crosses the success
+    #: radius a move or two before it ends (dev-D's successes drove 66 m within 1 m of
+    #: their targets before their Dones, the hedge hops' moves included).
+    goal_stop_within_m: float = field(default=0.9, metadata=value_range(0.0))
 
 
 @dataclass

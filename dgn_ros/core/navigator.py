@@ -834,10 +834,13 @@ class Navigator:
             dyaw = abs(math.atan2(math.sin(pose[2] - ex[2]), math.cos(pose[2] - ex[2])))
             replan = off > 0.5 * p.move_step_m or dyaw > math.radians(10)
         goal_seen: bool | None = None   # goal_in_sight(pose) once asked this step
+        stop_at_goal = False
         if not replan and st.plan is not None:
             if not st.plan.decision.is_goal:
                 goal_seen = self.goal_in_sight(pose) is not None
-            if goal_seen or self._path_blocked(st.plan, pose[:2]):
+            else:
+                stop_at_goal = self._near_enough_to_stop(st.plan, pose)
+            if goal_seen or stop_at_goal or self._path_blocked(st.plan, pose[:2]):
                 replan = True
         if not replan:
             return self._emit(pose)
@@ -851,7 +854,7 @@ class Navigator:
                 st.plan = None
                 st.scan_turns -= 1
                 return self._turn(pose, st.scan_action)
-        elif st.plan is not None:
+        elif st.plan is not None and not stop_at_goal:
             kept = self._replan_same_instance(st.plan, pose, goal_seen)
             if kept is not None:
                 self._follow(kept, pose)
@@ -914,6 +917,28 @@ class Navigator:
         if st.idle_turns > self._full_circle_turns():
             return "Done"
         return self._turn(pose)
+
+    def _near_enough_to_stop(self, plan: PlannedPath, pose: tuple[float, float, float]
+                             ) -> bool:
+        """The robot, on its way to a confirmed goal node with no other goal-category node
+        within ``_LOOK_BEFORE_DONE_RADIUS_M`` of it, stands within
+        ``planning.goal_stop_within_m`` of it: the decision made again says Done here.
+        Among copies (chairs round one table) the way on is a nearer view that the goal
+        tests and the hedge hop need: stopped early, the robot said Done at a copy 1.6 m
+        from the goal chair (dev-D's dev-25-0 and dev-35-1)."""
+        within = self.cfg.planning.goal_stop_within_m
+        dec = plan.decision
+        nid = dec.node_id
+        if within <= 0 or dec.kind != "instance" or not dec.confirmed or nid is None \
+                or not self.ikg.graph.has_node(nid) or self.goal is None:
+            return False
+        p = self.ikg.node(nid)["position"]
+        for other in self.ikg.nodes_of(self.goal.category):
+            q = self.ikg.node(other)["position"]
+            if other != nid and math.hypot(float(q[0]) - float(p[0]), float(q[1]) - float(p[1])
+                                           ) <= _LOOK_BEFORE_DONE_RADIUS_M:
+                return False
+        return self._goal_distance(nid, pose[:2]) <= within
 
     def _replan_same_instance(self, plan: PlannedPath, pose: tuple[float, float, float],
                               goal_seen: bool | None = None) -> PlannedPath | None:

@@ -333,3 +333,43 @@ def test_the_hedge_hop_goes_up_to_its_own_bound_of_moves(ekg):
                                                    {"planning.hedge_hop_max_moves": 4})
     assert acts == [] and near_b > 1.0
 
+
+
+def _drive_to_a_growing_chair(ekg, stop_within_m):
+    """A robot at (0, 0) facing +x sees only the far half of a chair's seat (x 3.0-3.4)
+    for its first four steps, then all of it (x 2.4-3.4): the path it planned ends 0.8 m
+    from the far half, 0.2 m from the seat's near edge. Returns the robot's distance to the
+    seat at its Done and the moves it made."""
+    red = [1.0, 0.0, 0.0, 0.0]
+    nav = Navigator(load_config(overrides={"navigator.scan_at_start": False,
+                                           "planning.goal_stop_within_m": stop_within_m}),
+                    ekg)
+    nav.set_goal(GoalDescription("Chair", appearance=np.asarray(red, np.float32)))
+    nav.grid = _free_room((-2.0, -2.0), (40, 80))
+
+    def chair(x0):
+        return InstanceObservation("Chair", 0.9, (0, 0, 1, 1), np.array([3.2, 0.0, 0.45]),
+                                   footprint=_box_points(x0, 3.4, -0.2, 0.2),
+                                   appearance=np.asarray(red, np.float32))
+
+    pose, moves = (0.0, 0.0, 0.0), 0
+    for t in range(30):
+        seen = [chair(3.0 if t < 4 else 2.4)]
+        act = nav.step(seen, None, None, None, pose, stamp=float(t))
+        if act == "Done":
+            (nid,) = nav.ikg.node_ids
+            return nav.ikg.distance_to_instance(nid, pose), moves
+        moves += act.startswith("Move")
+        pose = apply_action(pose, act)
+    raise AssertionError("no Done")
+
+
+def test_the_robot_stops_once_within_reach_of_the_goal_on_its_way(ekg):
+    """``planning.goal_stop_within_m``: on the way to a confirmed goal the robot decides
+    again, and says Done, as soon as it stands that near the goal's footprint; off, it
+    drives the path planned from the far half of the seat to its end, well inside the
+    success radius of the whole seat."""
+    off_d, off_moves = _drive_to_a_growing_chair(ekg, 0.0)
+    on_d, on_moves = _drive_to_a_growing_chair(ekg, 0.9)
+    assert off_d < 0.5 and off_moves > on_moves
+    assert 0.65 < on_d <= 0.9
