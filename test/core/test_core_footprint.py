@@ -334,7 +334,6 @@ def test_the_hedge_hop_goes_up_to_its_own_bound_of_moves(ekg):
     assert acts == [] and near_b > 1.0
 
 
-
 def _drive_to_a_growing_chair(ekg, stop_within_m):
     """A robot at (0, 0) facing +x sees only the far half of a chair's seat (x 3.0-3.4)
     for its first four steps, then all of it (x 2.4-3.4): the path it planned ends 0.8 m

@@ -105,8 +105,8 @@ def test_grid_grows_and_keeps_alignment():
 
 def test_grid_grows_for_a_point_a_hair_inside_its_edge():
     """A point just short of the top edge that world_to_cells' rounding puts in the cell
-    beyond it (4.999999999999999 on a grid from -5 to 5: a depth point cut at the 5 m range
-    from the first pose) must grow the grid, not index past it."""
+    beyond it (4.999999999999999 on a grid from -5 to 5: a reading of exactly the 5 m range
+    straight ahead from the first pose) must grow the grid, not index past it."""
     g = OccupancyGrid.around(0.0, 0.0, GridConfig())
     x1 = g.origin[0] + g.shape[1] * g.resolution
     edge = float(np.nextafter(x1, -np.inf))
