@@ -932,13 +932,12 @@ class Navigator:
         if within <= 0 or dec.kind != "instance" or not dec.confirmed or nid is None \
                 or not self.ikg.graph.has_node(nid) or self.goal is None:
             return False
-        p = self.ikg.node(nid)["position"]
-        for other in self.ikg.nodes_of(self.goal.category):
-            q = self.ikg.node(other)["position"]
-            if other != nid and math.hypot(float(q[0]) - float(p[0]), float(q[1]) - float(p[1])
-                                           ) <= _LOOK_BEFORE_DONE_RADIUS_M:
-                return False
-        return self._goal_distance(nid, pose[:2]) <= within
+        if self._goal_distance(nid, pose[:2]) > within:
+            return False   # the usual case on the way: no need to look for copies
+        p = self.ikg.node(nid)["position"][:2]
+        return not any(other != nid and math.dist(self.ikg.node(other)["position"][:2], p)
+                       <= _LOOK_BEFORE_DONE_RADIUS_M
+                       for other in self.ikg.nodes_of(self.goal.category))
 
     def _replan_same_instance(self, plan: PlannedPath, pose: tuple[float, float, float],
                               goal_seen: bool | None = None) -> PlannedPath | None:
