@@ -102,6 +102,7 @@ planning:                         # Sec. III-C
 navigator:                        # ablations (Table III), look-around scans
   use_ekg: true
   use_ikg: true
+  use_prompts: true               # false: the EKG prompts nothing, Eq. 5 weighs the goal-category instances alone (the dgn-no-prompts ablation)
   scan_at_start: true             # a full circle on the spot before the first decision
   scan_at_frontier: false         # ... and on reaching each exploration target
   look_at_unknown_cells: 300      # on reaching one: turn to the side whose view holds the most unknown cells, if at least this many; 0: off

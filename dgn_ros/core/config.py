@@ -372,6 +372,11 @@ class NavigatorConfig:
     use_ekg: bool = True
     #: False: no memory, only the instances of the latest frame ("w/o IKG").
     use_ikg: bool = True
+    #: False: the EKG prompts nothing - P(c_i | c_target) is 0 for every other category, so
+    #: Eq. 5's candidates are the goal-category instances alone and the rest of the search is
+    #: the frontiers' ("w/o prompts"). Random prompts (``use_ekg: false``) measure what wrong
+    #: knowledge costs; this measures what the EKG's knowledge earns over none.
+    use_prompts: bool = True
     #: Turn on the spot through a full circle before the first decision of a goal, so that
     #: the first decision sees everything around the start (turning adds no path length).
     scan_at_start: bool = True

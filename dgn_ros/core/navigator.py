@@ -9,7 +9,8 @@ target".
 
 Ablations (Table III): ``use_ekg=False`` replaces P(c_i | c_target) with random prompts (one
 uniform random number per category and episode); ``use_ikg=False`` forgets every frame, so the
-decision sees only the instances in view and picks the most correlated one.
+decision sees only the instances in view and picks the most correlated one; ``use_prompts=False``
+(not in the paper) asks the EKG nothing, so Eq. 5 weighs the goal-category instances alone.
 
 Look-around scans (``navigator.scan_at_start`` / ``scan_at_frontier``): the camera sees one
 90-degree sector, so the robot turns on the spot through a full circle before the first decision
@@ -196,6 +197,7 @@ class Navigator:
         self.matcher = matcher or MutualNearestNeighbourMatcher(config.matching.ratio)
         self.rule = rule or make_rule(config.decision.rule)
         self.use_ekg = config.navigator.use_ekg
+        self.use_prompts = config.navigator.use_prompts
         self.use_ikg = config.navigator.use_ikg
         check_ekg_for_config(config, ekg)
         self._episode = 0
@@ -305,9 +307,12 @@ class Navigator:
         return {"instance": "prompt", "explore": "explore"}.get(plan.decision.kind, "")
 
     def prior(self, category: str) -> float:
-        """P(category | goal category), or the random prompt of the w/o-EKG ablation."""
+        """P(category | goal category), or the random prompt of the w/o-EKG ablation; 0 for
+        every category but the goal's without prompts (``navigator.use_prompts: false``)."""
         if self.goal is None:
             raise RuntimeError("set_goal() must be called before deciding")
+        if not self.use_prompts and category != self.goal.category:
+            return 0.0
         if not self.use_ekg:
             return float(self._random_prior.get(category, 0.0))
         return self.ekg.prob(category, self.goal.category)

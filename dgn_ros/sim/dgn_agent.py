@@ -6,7 +6,11 @@ code the robot runs. Three rows of the paper's Table III:
 
 - ``dgn``: full DGN;
 - ``dgn-no-ekg``: random prompts instead of P(c_i | c_target) (``navigator.use_ekg: false``);
-- ``dgn-no-ikg``: no memory, the most correlated object in view (``navigator.use_ikg: false``).
+- ``dgn-no-ikg``: no memory, the most correlated object in view (``navigator.use_ikg: false``);
+
+and one the paper does not have: ``dgn-no-prompts``, no EKG at all (``navigator.use_prompts:
+false``: Eq. 5 weighs the goal-category instances alone, the frontiers do the rest). Random
+prompts measure what wrong knowledge costs, this what the EKG's knowledge earns.
 
 The goal is recognised from the goal image with the same perception the agent uses
 (:func:`goal_detection`); its keypoints (F_int, ``perception.keypoints``) let the navigator tell
@@ -30,9 +34,10 @@ from dgn_ros.sim.perception import Detection, keypoints_of, to_observations
 from dgn_ros.sim.simulator import Frame
 
 VARIANTS: dict[str, dict[str, bool]] = {
-    "dgn": {"use_ekg": True, "use_ikg": True},
-    "dgn-no-ekg": {"use_ekg": False, "use_ikg": True},
-    "dgn-no-ikg": {"use_ekg": True, "use_ikg": False},
+    "dgn": {"use_ekg": True, "use_ikg": True, "use_prompts": True},
+    "dgn-no-ekg": {"use_ekg": False, "use_ikg": True, "use_prompts": True},
+    "dgn-no-ikg": {"use_ekg": True, "use_ikg": False, "use_prompts": True},
+    "dgn-no-prompts": {"use_ekg": True, "use_ikg": True, "use_prompts": False},
 }
 
 _EKG: ExternalKnowledgeGraph | None = None

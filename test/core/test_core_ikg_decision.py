@@ -338,6 +338,21 @@ def test_navigator_variants_run(ekg, over):
     assert t <= 150
 
 
+@pytest.mark.parametrize("prompts", [True, False])
+def test_without_prompts_eq5_weighs_the_goal_category_alone(ekg, prompts):
+    """The dgn-no-prompts ablation: the EKG's P(c | goal) is 0 for every other category, so
+    a bed and a sofa seen while looking for a pillow are no candidates; a pillow still is."""
+    nav = _room_navigator(ekg, **{"navigator.use_prompts": prompts})
+    assert (nav.prior("Bed") > 0.1) is prompts and nav.prior("Pillow") > 0.0
+    nav.observe([ob("Sofa", (2.0, 0.0, 0.4)), ob("Bed", (0.0, 3.0, 0.3))],
+                robot_pose_xyyaw=(0.0, 0.0, 0.0))
+    d = nav.decide((0.0, 0.0, 0.0))
+    assert (d.kind == "instance") is prompts
+    nav.observe([ob("Pillow", (-2.0, 0.0, 0.6))], robot_pose_xyyaw=(0.0, 0.0, 0.0))
+    d = nav.decide((0.0, 0.0, 0.0))
+    assert d.kind == "instance" and nav.ikg.node(d.node_id)["category"] == "Pillow"
+
+
 def _run_with_camera(nav, objs, steps=60, view=3.0, hfov_deg=90.0):
     """Like _run, but an object is seen only within the camera's field of view."""
     pose, actions = (0.0, 0.0, 0.0), []

@@ -134,7 +134,8 @@ def test_dgn_agents_run_on_the_core_navigator():
     from dgn_ros.sim.agents import AGENTS, register_dgn_agents
     from dgn_ros.sim.simulator import ACTIONS
 
-    assert set(register_dgn_agents()) == {"dgn", "dgn-no-ekg", "dgn-no-ikg"}
+    assert set(register_dgn_agents()) == {"dgn", "dgn-no-ekg", "dgn-no-ikg",
+                                        "dgn-no-prompts"}
     assert "dgn" in AGENTS
     houses = str(data_dir() / "houses" / "single-room.jsonl.gz")
     cfg = config_from_dict({"simulator": {"width": 64, "height": 48},
