@@ -67,6 +67,7 @@ decision:                         # Sec. III-B
   goal_geometry_min_fit: -1.5     # ... and one whose place fits it worse than this, even alone; -1.5: off
   goal_geometry_min_cells: 30     # ... when the goal image shows at least this many obstacle cells
   goal_geometry_max_goal_m: 1.0   # ... and a goal spanning at most this in it (not a bed split into nodes)
+  goal_pursuit_margin: 0.05       # goal image depth: of several confirmed copies, the one being driven to keeps its place while this near the best fit (plus share); 0: none
   goal_min_context: 0.35          # goal image's other objects: a node with less than this share of them where the goal image shows them is not the goal; 0: off
   goal_context_min_objects: 3     # ... when the goal image shows at least this many
   goal_context_sigma_m: 0.5       # ... "where": within about this

@@ -228,6 +228,11 @@ class DecisionConfig:
     #: image's, and its place fits no better at the right one.
     goal_geometry_max_goal_m: float = field(default=1.0, metadata=value_range(0.0,
                                                                               lo_open=True))
+    #: With the place test: of several confirmed copies, the one the robot is already on its
+    #: way to keeps its place while its fit plus share (the ranking of ``_goal_decision``) is
+    #: within this of the best: copies round one table differ by a few hundredths, which
+    #: change as the map fills in round the copy the robot drives past; 0: none.
+    goal_pursuit_margin: float = field(default=0.05, metadata=value_range(0.0, 2.0))
     #: The context test, with the goal image's depth: a goal-category node is not confirmed
     #: while less than this share of the goal image's other objects
     #: (:class:`~dgn_ros.core.goal_geometry.GoalContextObject`, weighted by size) stand near

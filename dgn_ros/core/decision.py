@@ -34,7 +34,8 @@ Both rules share the goal test and the exploration fallback:
   place fits the goal image's layout ``goal_geometry_margin`` worse than another look-alike's
   (or worse than ``goal_geometry_min_fit``) is not confirmed (the place test,
   :mod:`dgn_ros.core.goal_geometry`: copies of one asset round one table), and of several
-  confirmed the best-fitting is the goal; nor is one round which less than
+  confirmed the best-fitting is the goal (the one the robot is on its way to keeps its place
+  within ``goal_pursuit_margin``); nor is one round which less than
   ``goal_min_context`` of the goal image's other objects stand where it shows them (the
   context test);
   with neither (a category-only goal) any goal-category node matches. A matched goal always
@@ -174,6 +175,9 @@ class DecisionContext:
     #: (map x, y) -> the room affinity there (:mod:`dgn_ros.core.room_types`) of the IKG
     #: instances within ``frontier_room_radius_m``; None: ``frontier_room_weight_m`` is off
     room_affinity: Callable[[tuple[float, float]], float] | None = None
+    #: the goal node the robot is on its way to (its plan's), None: none; of several confirmed
+    #: copies it keeps its place within ``goal_pursuit_margin`` (:func:`_goal_decision`)
+    goal_pursued: int | None = None
 
 
 @runtime_checkable
@@ -416,7 +420,10 @@ def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
                    unconfirmed: bool = False) -> Decision | None:
     """Approach the best confirmed goal node, or say Done at it: the highest m, nearest on a
     tie, or among several confirmed with the place test, the best fit (:func:`_place_fits`)
-    plus, when the context test has judged each, its share (:func:`_context_shares`).
+    plus, when the context test has judged each, its share (:func:`_context_shares`), plus
+    ``goal_pursuit_margin`` for the one the robot is on its way to (``ctx.goal_pursued``):
+    dev-D's dev-8-2 turned back from the goal chair to a copy 2.2 m from it, said Done there,
+    when the copy's fit plus share rose 0.01 above the goal's.
     With ``unconfirmed`` (nothing else is left to explore) the best goal-category node counts
     even though its features did not confirm it: the robot's best guess beats giving up."""
     pool = [nid for nid, (_, ok) in matches.items() if ok or unconfirmed]
@@ -425,8 +432,10 @@ def _goal_decision(ctx: DecisionContext, matches: dict[int, tuple[float, bool]],
     fits = _place_fits(ctx, pool) if not unconfirmed else None
     if fits is not None:
         shares = _context_shares(ctx, pool) or {}
-        best = min(pool, key=lambda n: (-(fits[n] + shares.get(n, 0.0)), -matches[n][0],
-                                        _dist(ctx, n), n))
+        keep = ctx.cfg.goal_pursuit_margin
+        best = min(pool, key=lambda n: (-(fits[n] + shares.get(n, 0.0)
+                                          + (keep if n == ctx.goal_pursued else 0.0)),
+                                        -matches[n][0], _dist(ctx, n), n))
     else:
         best = min(pool, key=lambda n: (-matches[n][0], _dist(ctx, n), n))
     p = ctx.ikg.node(best)["position"]

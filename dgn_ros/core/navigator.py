@@ -61,8 +61,8 @@ from dgn_ros.core.appearance import appearance_similarity
 from dgn_ros.core.astar import astar
 from dgn_ros.core.config import DGNConfig
 from dgn_ros.core.decision import (Decision, DecisionContext, DecisionRule, GoalDescription,
-                                   goal_distance, goal_look_alikes, goal_surround_bar,
-                                   make_rule, preempting_goal)
+                                   goal_distance, goal_look_alikes, goal_match_degrees,
+                                   goal_surround_bar, make_rule, preempting_goal)
 from dgn_ros.core.ekg import ExternalKnowledgeGraph
 from dgn_ros.core.footprint import distance_field, distance_to_footprint
 from dgn_ros.core.goal_geometry import (GoalScan, MapLayers, context_anchors, context_share,
@@ -237,9 +237,10 @@ class Navigator:
         self._pursuit: tuple[int, tuple[float, float], float] | None = None
         self._narrow = False   # planning with narrow_passage_radius_m (see _step)
         self._looked_before_done = False   # the look-around before Done was made (this goal)
-        #: the goal node's position the look before Done was made for, until the decision
-        #: after it
+        #: the goal node's position the look before Done was made for, and its id, until the
+        #: decision after it
         self._look_xy: tuple[float, float] | None = None
+        self._look_node: int | None = None
         self._hfov: float | None = None   # the depth camera's horizontal field of view (rad)
         #: the goal image laid flat (goal_geometry), made from the first camera pose's mount
         self._goal_scan: GoalScan | None = None
@@ -287,6 +288,7 @@ class Navigator:
         self._narrow = False
         self._looked_before_done = False
         self._look_xy = None
+        self._look_node = None
         if self.cfg.navigator.scan_at_start:
             self._state.scan_turns = self._full_circle_turns() - 1
 
@@ -525,7 +527,13 @@ class Navigator:
                                goal_fit=self._goal_fit_function(),
                                goal_context=self._goal_context_function(),
                                room_affinity=self._room_affinity_function(),
-                               can_narrow=self._can_narrow())
+                               can_narrow=self._can_narrow(),
+                               goal_pursued=self._goal_pursued())
+
+    def _goal_pursued(self) -> int | None:
+        """The goal node the current plan goes to (``DecisionContext.goal_pursued``)."""
+        plan = self._state.plan
+        return plan.decision.node_id if plan is not None and plan.decision.is_goal else None
 
     def _can_narrow(self) -> bool:
         """Planning could still switch to ``narrow_passage_radius_m`` (see :meth:`_step`)."""
@@ -868,13 +876,17 @@ class Navigator:
             decision = self.decide(pose)
             look_xy, self._look_xy = self._look_xy, None
             # after the look: Done, unless a goal node near the one it was made for is now
-            # preferred; a decision for no goal node at all (the look's views withdrew every
+            # preferred, or the look withdrew that one's confirmation (dev-D's dev-28-0: the
+            # bed it was made for failed the place test against the goal bed the look showed
+            # 5.5 m off); a decision for no goal node at all (the look's views withdrew every
             # confirmation) is followed instead (dev-C's dev-72-0: a copy unconfirmed, the
             # robot said Done there while Eq. 5 had picked the goal chair 2.5 m on)
+            look_node, self._look_node = self._look_node, None
             if look_xy is not None and decision.is_goal and not (
                     decision.kind == "instance" and
                     decision.target_xy is not None and
-                    math.dist(decision.target_xy, look_xy) <= _LOOK_BEFORE_DONE_RADIUS_M):
+                    math.dist(decision.target_xy, look_xy) <= _LOOK_BEFORE_DONE_RADIUS_M) \
+                    and self._still_confirmed(look_node, pose):
                 decision = dataclasses.replace(decision, kind="done",
                                                reason="the goal, after the look before Done")
             if decision.kind == "done":
@@ -979,8 +991,10 @@ class Navigator:
         when the place test can run; True when it started. The robot decides again after it:
         Done, or a copy within ``_LOOK_BEFORE_DONE_RADIUS_M`` of the goal node that the place
         test now prefers. A copy the look shows farther off (another room, through a door) is
-        no reason to leave: the place test fits a bed split into several nodes worse than a
-        bed elsewhere (dev-28-0)."""
+        no reason to leave while the goal node stays confirmed: the place test fits a bed
+        split into several nodes worse than a bed elsewhere (dev 118's dev-28-0). Once the
+        look withdrew its confirmation (:meth:`_still_confirmed`) the robot goes to the one
+        preferred, wherever it is (dev-D's dev-28-0)."""
         st = self._state
         # no fit function: no goal depth, the place test off (no goal scan is made), or a
         # goal image whose layout cannot tell places apart; a goal confirmed only as the one
@@ -993,9 +1007,17 @@ class Navigator:
             return False   # no step would be left for the Done (dev-C's dev-87-0)
         self._looked_before_done = True
         self._look_xy = decision.target_xy
+        self._look_node = decision.node_id
         st.scan_turns, st.scan_action, st.scan_past_goal = \
             self._full_circle_turns() - 1, "RotateLeft", True
         return True
+
+    def _still_confirmed(self, node_id: int | None, pose: Sequence[float]) -> bool:
+        """Whether goal node ``node_id`` (the one the look before Done was made for) is still
+        a confirmed goal after the look; True for a look made for no node."""
+        if node_id is None:
+            return True
+        return goal_match_degrees(self._context(pose)).get(node_id, (0.0, False))[1]
 
     def _goal_ends_scan(self, pose: tuple[float, float, float]) -> bool:
         """A scan is cut short by a goal in sight, unless the goal is confirmed only as the

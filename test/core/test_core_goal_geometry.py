@@ -271,6 +271,45 @@ def test_of_several_confirmed_copies_the_best_fitting_is_the_goal():
     assert PriorityRule().decide(_ctx(ikg, {0: 0.7, 1: 0.65})).node_id == 0
 
 
+def test_the_copy_being_driven_to_keeps_its_place_within_the_pursuit_margin():
+    """decision.goal_pursuit_margin (0.05): on its way to copy 1 the robot is not turned
+    back to copy 0 by a fit 0.01 higher (dev-D's dev-8-2: a Done at a copy 2.2 m from the
+    goal chair it had been driving to), but by one more than the margin higher it is; with
+    no copy pursued, or the margin 0, the best fit wins as before."""
+    ikg = _two_copies()
+
+    def best(fits, pursued, keep=0.05):
+        ctx = DecisionContext(ikg, GoalDescription("Chair"), lambda c: 0.5, (0.0, 0.0), None,
+                              DecisionConfig(goal_geometry_margin=0.1, goal_pursuit_margin=keep),
+                              MutualNearestNeighbourMatcher(), goal_fit=fits.__getitem__,
+                              goal_pursued=pursued)
+        return PriorityRule().decide(ctx).node_id
+
+    assert best({0: 0.40, 1: 0.39}, pursued=1) == 1
+    assert best({0: 0.40, 1: 0.39}, pursued=None) == 0
+    assert best({0: 0.40, 1: 0.39}, pursued=1, keep=0.0) == 0
+    assert best({0: 0.50, 1: 0.39}, pursued=1) == 0
+    assert load_config().decision.goal_pursuit_margin == 0.05
+    with pytest.raises(ValueError, match="goal_pursuit_margin"):
+        load_config(overrides={"decision.goal_pursuit_margin": -0.1})
+
+
+def test_the_navigator_tells_the_decision_which_goal_it_drives_to(ekg):
+    """Navigator._context passes the goal node of the plan being followed, and no node for
+    an exploration plan or none."""
+    from dgn_ros.core.navigator import Navigator
+
+    nav = Navigator(load_config(overrides={"navigator.scan_at_start": False}), ekg)
+    nav.set_goal(GoalDescription("Chair"))
+    nid, = nav.observe([InstanceObservation("Chair", 1.0, (0, 0, 1, 1),
+                                            np.array((2.0, 0.0, 0.5)))],
+                       robot_pose_xyyaw=(0.0, 0.0, 0.0))
+    assert nav._context((0.0, 0.0, 0.0)).goal_pursued is None
+    assert nav.step([], None, None, None, (0.0, 0.0, 0.0)) != "Done"
+    assert nav._state.plan is not None and nav._state.plan.decision.node_id == nid
+    assert nav._context((0.0, 0.0, 0.0)).goal_pursued == nid
+
+
 def test_of_several_confirmed_copies_the_company_weighs_with_the_fit():
     """The context test's share is added to the fit when every confirmed copy has one: the
     nearer copy, its fit 0.05 lower, has the goal image's company round it (dev-D's dev-67-2:

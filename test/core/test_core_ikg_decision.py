@@ -587,6 +587,34 @@ def test_after_the_look_before_done_only_a_copy_nearby_is_gone_to(ekg):
     assert nav._state.plan is not None and nav._state.plan.decision.node_id == nid
 
 
+def test_after_the_look_before_done_a_far_goal_is_gone_to_once_the_looked_at_one_lapses(ekg):
+    """The look before Done was made for a pillow at (1, 0); the decision after it prefers a
+    goal node 5 m off. While the pillow stays confirmed the robot says Done at it (a copy in
+    another room is no reason to leave); once the look withdrew its confirmation (here: its
+    colours no longer the goal's) the far goal is gone to (dev-D's dev-28-0: the bed the
+    look was made for failed the place test against the goal bed it showed, and the robot
+    said Done at the wrong one, 4.7 m from the goal)."""
+    from dgn_ros.core.appearance import HISTOGRAM_SIZE
+    from dgn_ros.core.decision import Decision
+
+    red, blue = (np.zeros(HISTOGRAM_SIZE, np.float32) for _ in range(2))
+    red[0], blue[100] = 50, 50
+    for colours, done in ((red, True), (blue, False)):
+        nav = _room_navigator(ekg, **{"navigator.scan_at_start": False})
+        nav.set_goal(GoalDescription("Pillow", appearance=red))
+        pillow = ob("Pillow", (1.0, 0.0, 0.4))
+        pillow.appearance = colours
+        nid, = nav.observe([pillow], robot_pose_xyyaw=(0.0, 0.0, 0.0))
+        assert nav._still_confirmed(nid, (0.0, 0.0, 0.0)) is done
+        nav._look_xy, nav._look_node = (1.0, 0.0), nid
+        nav.decide = lambda pose: Decision("instance", 7, (6.0, 0.0), is_goal=True)
+        assert (nav.step([], None, None, None, (0.0, 0.0, 0.0)) == "Done") is done
+        assert nav._look_xy is None and nav._look_node is None
+        if not done:
+            assert nav._state.plan is not None and \
+                nav._state.plan.decision.target_xy == (6.0, 0.0)
+
+
 def test_the_one_goal_instance_seen_does_not_cut_a_scan_and_is_looked_round_before_done(ekg):
     """decision.goal_min_surround_sole: a pillow with the goal's colours whose surround is
     only half like the goal image's (0.5, under goal_min_surround's 0.6) is the goal while it
