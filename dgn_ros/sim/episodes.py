@@ -3,9 +3,17 @@
 An episode (paper Sec. IV-A): a target instance of a category the detector vocabulary covers, a
 goal image rendered from a reachable pose within ``goal_distance_m`` of the target and facing it
 (the image's centre column crosses the target: :func:`goal_view_shows_target`), a random
-reachable start in the same connected free space as the target, and the geodesic
-shortest-path length ℓ on the reachable grid from the start to the success region (grid nodes
-within ``success_distance_m`` of the target's floor footprint). The random stream of a house is
+start in the connected free space of the goal image's pose, and the geodesic shortest-path
+length ℓ on the reachable grid from the start to the success region (grid nodes within
+``success_distance_m`` of the target's floor footprint).
+
+The start is drawn from the goal pose's connected free space, not from every node that can
+reach the success region: the region is measured through walls (within 1 m of the target), so
+a target by the wall of a room with no door to the rest of the house had a region on both
+sides, and a start drawn on the far side could never reach the place the goal image was taken
+from, nor see the target (AI2-THOR's reachable positions, from which the paper's episodes
+come, are one flood fill from the agent). Before stop 47, 17 of dev-D's 409 episodes were
+such (DGN: 6 successes), and 17 of dev seed 23's 409. The random stream of a house is
 seeded with ``(seed, house index)``, so episodes do not depend on worker order.
 """
 
@@ -157,7 +165,8 @@ def generate_house_episodes(sim: HouseSimulator, grid: ReachableGrid, config: Ep
                 break
         if goal_pose is None:
             continue
-        starts = sorted(n for n, d in dist.items() if d >= config.min_path_m)
+        reachable = grid.component_of(grid.node_at(goal_pose[0], goal_pose[1]))
+        starts = sorted(n for n, d in dist.items() if d >= config.min_path_m and n in reachable)
         if not starts:
             continue
         start = starts[int(rng.integers(len(starts)))]

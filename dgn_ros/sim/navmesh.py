@@ -62,6 +62,12 @@ class ReachableGrid:
     def components(self) -> list[set[Node]]:
         return sorted(nx.connected_components(self.graph), key=len, reverse=True)
 
+    def component_of(self, node: Node) -> set[Node]:
+        """The nodes ``node`` can reach (itself included); empty for a node not on the grid."""
+        if node not in self.graph:
+            return set()
+        return set(nx.node_connected_component(self.graph, node))
+
     # -- distances ------------------------------------------------------------------------
     def distances_to(self, goals: Iterable[Node]) -> dict[Node, float]:
         """Geodesic distance (metres) from every node that can reach any of ``goals``."""

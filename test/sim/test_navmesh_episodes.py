@@ -91,3 +91,31 @@ def test_bad_episodes_file(tmp_path):
     p.write_text("{")
     with pytest.raises(EpisodeError, match="not valid JSON"):
         load_episodes(p)
+
+
+def test_the_start_shares_the_goal_images_free_space():
+    """A low sofa across the room parts its free space in two, and the chair beside it has a
+    success region on both sides (within 1 m, over the sofa). The goal image may be taken
+    from either side, over the sofa; the start must be on the goal image's side, from where
+    the robot can reach the place the image was taken from."""
+    bar = box_object("Test_Bar", 3.0, 1.25, 0.4, oid="sofa")            # x 2.75-3.25, y 0-2.5
+    chair = box_object("Test_Box_1", 3.6, 1.25, 0.5, oid="chair")      # x 3.35-3.85
+    house = rect_house(6.0, 2.5, objects=[bar, chair], agent=(5.0, 0.5, 90.0))
+    with HouseSimulator(parse_house(house, 0, TEST_ASSETS), SMALL) as sim:
+        grid = ReachableGrid(sim)
+        left, right = grid.component_of((2, 1)), grid.component_of((20, 1))
+        assert left and right and left.isdisjoint(right)
+        sides = set()
+        for seed in range(12):
+            cfg = EpisodeConfig(seed=seed, episodes_per_house=1, min_goal_pixels=10,
+                                target_categories=["Chair"])
+            for ep in generate_house_episodes(sim, grid, cfg, "synthetic.jsonl"):
+                start = grid.node_at(*ep.start[:2])
+                goal = grid.node_at(*ep.goal_pose[:2])
+                assert goal in grid.component_of(start), (seed, ep.start, ep.goal_pose)
+                assert ep.shortest_path_length == pytest.approx(
+                    grid.distances_to([n for n in grid.component_of(start)
+                                       if ep.distance_to_target(*grid.position(n)) <= 1.0
+                                       ])[start])
+                sides.add(ep.goal_pose[0] < 3.0)
+        assert sides == {True, False}   # goal images from both sides were drawn
