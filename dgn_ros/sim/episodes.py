@@ -155,9 +155,10 @@ def generate_house_episodes(sim: HouseSimulator, grid: ReachableGrid, config: Ep
             continue
         dist = grid.distances_to(region)
         goal_nodes = success_region(grid, footprint, config.goal_distance_m)
-        goal_pose = None
+        goal_pose, goal_node = None, None
         for k in rng.permutation(len(goal_nodes))[:GOAL_POSE_TRIES]:
-            gx, gy = grid.position(goal_nodes[int(k)])
+            goal_node = goal_nodes[int(k)]
+            gx, gy = grid.position(goal_node)
             yaw = math.atan2(inst.centre[1] - gy, inst.centre[0] - gx)
             ids = sim.render_instance_ids_at((gx, gy, yaw))
             if goal_view_shows_target(ids, inst.instance_id, config.min_goal_pixels):
@@ -165,7 +166,7 @@ def generate_house_episodes(sim: HouseSimulator, grid: ReachableGrid, config: Ep
                 break
         if goal_pose is None:
             continue
-        reachable = grid.component_of(grid.node_at(goal_pose[0], goal_pose[1]))
+        reachable = grid.component_of(goal_node)
         starts = sorted(n for n, d in dist.items() if d >= config.min_path_m and n in reachable)
         if not starts:
             continue
