@@ -303,7 +303,8 @@ def load_house(path: Path) -> HouseOutcome:
         results=[EpisodeResult(**r) for r in data["results"]],
         skipped=str(data.get("skipped", "")), walls=data.get("walls", []),
         footprints=data.get("footprints", []), rooms=data.get("rooms", []),
-        paths=data.get("paths", {}), sim_ms=data.get("sim_ms", []))
+        paths=data.get("paths", {}), sim_ms=data.get("sim_ms", []),
+        unreachable_goals=data.get("unreachable_goals", []))
 
 
 def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header: dict,
@@ -314,6 +315,7 @@ def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header:
     episodes = [ep for o in outcomes for ep in o.episodes]
     results = [r for o in outcomes for r in o.results]
     skipped = [o.skipped for o in outcomes if o.skipped]
+    unreachable = [eid for o in outcomes for eid in o.unreachable_goals]
     if not args.episodes_file:
         save_episodes(out / "episodes.json", episodes, run_header)
     summaries = summarise(results)
@@ -328,6 +330,7 @@ def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header:
                       + ("\n" + driving_md if driving_md else ""))
     write_json_atomic(out / "summary.json", {
         "summaries": [dataclasses.asdict(s) for s in summaries], "skipped": skipped,
+        "unreachable_goals": unreachable,
         "by_category": {agent: [dataclasses.asdict(row) for row in rows]
                         for agent, rows in by_category.items()},
         "driving": [dataclasses.asdict(row) for row in driving],
@@ -348,6 +351,10 @@ def write_outputs(out: Path, args, config, outcomes: list[HouseOutcome], header:
         write_png_atomic(out / "trajectories" / f"{r.agent}-{r.episode_id}.png", img)
         drawn[r.agent] = drawn.get(r.agent, 0) + 1
     print(markdown_table(summaries, skipped, table_header))
+    if unreachable:
+        print(f"warning: in {len(unreachable)} episode(s) the start cannot reach the goal "
+              f"image's pose (an episodes file drawn before the start was drawn from the goal "
+              f"pose's free space; draw it again): {', '.join(unreachable)}", file=sys.stderr)
     print(f"{ran} agent-episodes in {wall_s:.1f} s "
           f"({ran / max(wall_s, 1e-9) * 60.0:.1f} per minute)"
           + (f", {len(results) - ran} more loaded from the resumed run" if ran < len(results)

@@ -143,6 +143,9 @@ class HouseOutcome:
     rooms: list[list[list[float]]] = field(default_factory=list)
     paths: dict[str, list[list[float]]] = field(default_factory=dict)  # shortest path per episode
     sim_ms: list[float] = field(default_factory=list)
+    #: episodes whose start cannot reach the goal image's pose: an episodes file drawn before
+    #: the generator drew the start from the goal pose's free space (stop 47); they still run
+    unreachable_goals: list[str] = field(default_factory=list)
 
 
 _ASSETS: AssetIndex | None = None
@@ -201,6 +204,9 @@ def run_house(job: HouseJob) -> HouseOutcome:
                 region = success_region(grid, np.array(ep.target_footprint), ep.success_distance)
                 outcome.paths[ep.episode_id] = [list(grid.position(n)) for n in
                                                 grid.shortest_path(start, region)]
+                if grid.node_at(ep.goal_pose[0], ep.goal_pose[1]) not in \
+                        grid.component_of(start):
+                    outcome.unreachable_goals.append(ep.episode_id)
             for name in job.agents:
                 for ep in episodes:
                     perception = make_perception(cfg.evaluation.perception, sim.instances,

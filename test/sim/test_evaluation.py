@@ -356,3 +356,32 @@ def test_ground_truth_detections_match_their_masks():
         shown = {d.instance_hint for d in dets}
         assert shown == set(np.unique(frame.instance_ids[frame.instance_ids >= 0]).tolist()
                             ) & set(sim.instances)
+
+
+def test_a_start_that_cannot_reach_the_goal_pose_is_named(tmp_path, capsys):
+    """dev house 52's living room has no door to the kitchen. dev-D's dev-52-0, drawn before
+    the start came from the goal pose's free space, put the robot in the kitchen, 2.5 m
+    through the wall from the dining table the goal image was taken of inside the living
+    room: the run names such an episode (it still runs), and not the redrawn one."""
+    import dataclasses
+
+    houses = str(data_dir() / "houses" / "dev.jsonl.gz")
+    cfg = config_from_dict({"episodes": {"seed": 11, "episodes_per_house": 1}})
+    (ep,) = run_house(HouseJob(houses, 52, [], cfg)).episodes
+    assert ep.episode_id == "dev-52-0" and ep.target_category == "DiningTable"
+    old = dataclasses.replace(ep, episode_id="dev-52-0-old", start=[8.5, 2.0, 0.0],
+                              shortest_path_length=2.5)
+    out = run_house(HouseJob(houses, 52, ["oracle"], cfg, episodes=[ep, old]))
+    assert out.unreachable_goals == ["dev-52-0-old"]
+    assert [r.success for r in out.results] == [True, True]   # within 1 m, through the wall
+    # dgn-eval warns and lists them in summary.json
+    from dgn_ros.sim.episodes import save_episodes
+
+    save_episodes(tmp_path / "e.json", [ep, old], {"seed": 11})
+    code = eval_cli.main(["--houses", houses, "--episodes-file", str(tmp_path / "e.json"),
+                          "--agents", "oracle", "--workers", "1", "--out",
+                          str(tmp_path / "out"), "--no-progress"])
+    assert code == 0
+    assert "start cannot reach the goal image's pose" in capsys.readouterr().err
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["unreachable_goals"] == ["dev-52-0-old"] and summary["episodes"] == 2
